@@ -1,0 +1,208 @@
+"""The ``esail`` command line: run, sweep, tune, plot, check, resume.
+
+Exit status: 0 on success, 2 on a bad command line or config (one line
+``error: ...`` on stderr, no traceback), 1 on a numerical failure.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+from esail_jax.config import Config, ConfigError, load_config
+
+DEFAULT_OUTPUT = "esail_run.nc"
+
+EXIT_OK, EXIT_FAILURE, EXIT_USAGE = 0, 1, 2
+
+
+class UsageError(Exception):
+    """A user error reported as one ``error:`` line with exit status 2."""
+
+
+def _error(message: str) -> None:
+    print(f"error: {message}", file=sys.stderr)
+
+
+def _warn(message: str) -> None:
+    print(f"warning: {message}", file=sys.stderr)
+
+
+# --------------------------------------------------------------------------
+# Shared steps
+
+
+def _resolve_config(path: str | None, overrides: list[str]) -> Config:
+    """The config from a TOML file (or the defaults) with --set overrides applied."""
+    if path is None:
+        cfg = Config()
+    else:
+        try:
+            cfg = load_config(path)
+        except OSError as err:
+            raise UsageError(f"cannot read config '{path}': {err.strerror or err}") from None
+    return cfg.with_overrides(overrides)
+
+
+def _report_warnings(cfg: Config) -> None:
+    for message in cfg.warnings():
+        _warn(message)
+
+
+def _check_output_path(path: Path) -> None:
+    """Refuse an output path that cannot be written, before any simulation."""
+    folder = path.parent
+    if path.is_dir():
+        raise UsageError(f"cannot write output '{path}': it is a directory")
+    if not folder.exists():
+        raise UsageError(f"cannot write output '{path}': directory '{folder}' does not exist")
+    if not folder.is_dir():
+        raise UsageError(f"cannot write output '{path}': '{folder}' is not a directory")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise UsageError(f"cannot write output '{path}': directory '{folder}' is not writable")
+    if path.exists() and not os.access(path, os.W_OK):
+        raise UsageError(f"cannot write output '{path}': the file is not writable")
+
+
+# --------------------------------------------------------------------------
+# Subcommands
+
+
+def _cmd_check(args: argparse.Namespace) -> int:
+    """Validate a config and print it fully resolved as TOML."""
+    cfg = _resolve_config(args.config, args.set)
+    _report_warnings(cfg)
+    sys.stdout.write(cfg.to_toml())
+    return EXIT_OK
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    """Simulate one config and write the results as NetCDF."""
+    cfg = _resolve_config(args.config, args.set)
+    out = Path(args.output)
+    _check_output_path(out)
+    _report_warnings(cfg)
+
+    from esail_jax.results import summary, write_dataset
+    from esail_jax.simulate import simulate
+
+    ds = simulate(cfg, progress=cfg.output.progress and not args.no_progress)
+    try:
+        write_dataset(ds, out)
+    except OSError as err:
+        raise UsageError(f"cannot write output '{out}': {err.strerror or err}") from None
+    print(summary(ds))
+    status = ds.attrs.get("status", "ok")
+    if status != "ok":
+        _error(f"{status}: {ds.attrs.get('message', 'the run failed')} (partial results in '{out}')")
+        return EXIT_FAILURE
+    return EXIT_OK
+
+
+def _not_available(name: str) -> int:
+    _error(f"'esail {name}' is not available in this version")
+    return EXIT_USAGE
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    """Run a batch of configs varying some keys."""
+    return _not_available("sweep")
+
+
+def _cmd_tune(args: argparse.Namespace) -> int:
+    """Optimise continuous parameters against an objective."""
+    return _not_available("tune")
+
+
+def _cmd_plot(args: argparse.Namespace) -> int:
+    """Draw the paper's figure set for a run file."""
+    return _not_available("plot")
+
+
+def _cmd_resume(args: argparse.Namespace) -> int:
+    """Continue an interrupted run from its checkpoint."""
+    return _not_available("resume")
+
+
+# --------------------------------------------------------------------------
+# Parser
+
+
+def _add_set(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+        help="override one config key (repeatable)",
+    )
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser with one subparser per subcommand."""
+    parser = argparse.ArgumentParser(
+        prog="esail", description="Rigid-flexible dynamics of an electric solar wind sail.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+
+    run = sub.add_parser("run", help="simulate one config")
+    run.add_argument("config", nargs="?", metavar="CONFIG", help="TOML config (default: the paper's case)")
+    run.add_argument("-o", "--output", default=DEFAULT_OUTPUT, metavar="OUT.nc",
+                     help=f"NetCDF output file (default: {DEFAULT_OUTPUT})")
+    _add_set(run)
+    run.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    run.set_defaults(func=_cmd_run)
+
+    sweep = sub.add_parser("sweep", help="run a batch varying some keys")
+    sweep.add_argument("config", metavar="CONFIG")
+    sweep.add_argument("--vary", action="append", default=[], metavar="SECTION.KEY=V1,V2,...")
+    sweep.add_argument("-o", "--output", metavar="OUT.nc")
+    _add_set(sweep)
+    sweep.set_defaults(func=_cmd_sweep)
+
+    tune = sub.add_parser("tune", help="optimise parameters against an objective")
+    tune.add_argument("config", metavar="CONFIG")
+    tune.add_argument("--objective")
+    tune.add_argument("--params")
+    tune.add_argument("-o", "--output", metavar="TUNED.toml")
+    _add_set(tune)
+    tune.set_defaults(func=_cmd_tune)
+
+    plot = sub.add_parser("plot", help="draw the paper's figures for a run")
+    plot.add_argument("run_file", metavar="RUN.nc")
+    plot.add_argument("-o", "--output", metavar="FIGDIR")
+    plot.set_defaults(func=_cmd_plot)
+
+    check = sub.add_parser("check", help="validate a config and print it resolved")
+    check.add_argument("config", metavar="CONFIG")
+    _add_set(check)
+    check.set_defaults(func=_cmd_check)
+
+    resume = sub.add_parser("resume", help="continue an interrupted run")
+    resume.add_argument("checkpoint", metavar="CHECKPOINT")
+    resume.set_defaults(func=_cmd_resume)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``esail`` console script; returns the exit status."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exit_:
+        return EXIT_OK if exit_.code is None else int(exit_.code)
+    if args.command is None:
+        parser.print_usage(sys.stderr)
+        _error("a command is required (run, sweep, tune, plot, check, resume)")
+        return EXIT_USAGE
+    try:
+        return args.func(args)
+    except (ConfigError, UsageError) as err:
+        _error(str(err))
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        _error("interrupted")
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,696 @@
+"""The configuration schema of an E-sail run: one source of truth.
+
+Every key of every section is declared once in :data:`SCHEMA` with its
+default (the paper's Table 1), kind, units, one-line doc and allowed range.
+:class:`Config` validates a nested set of values against it on construction,
+so a bad configuration is refused on the host before anything is compiled.
+
+Type rules (documented contract):
+
+* float keys accept ``int`` and ``float`` (converted to ``float``), never
+  ``bool`` or ``str``; ``nan`` and ``inf`` are refused everywhere;
+* int keys accept ``int`` and floats that are *exactly* integral (``12.0``
+  becomes ``12``); ``2.5`` and ``bool`` are refused;
+* bool keys accept only ``bool``; str keys accept only ``str``;
+* optional keys also accept ``None`` (meaning "derived", see the key's doc).
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import numbers
+import tomllib
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any
+
+import tomli_w
+
+__all__ = [
+    "SCHEMA",
+    "SECTION_DOCS",
+    "Config",
+    "ConfigError",
+    "Key",
+    "Section",
+    "aux_length",
+    "default_config",
+    "iter_keys",
+    "load_config",
+    "load_config_text",
+    "parse_override",
+    "spin_plane_offset",
+]
+
+
+class ConfigError(ValueError):
+    """A configuration refused: the message names the key, value and rule."""
+
+
+@dataclass(frozen=True)
+class Key:
+    """One configuration key: default, kind, units, doc and allowed values."""
+
+    default: Any
+    kind: type
+    units: str
+    doc: str
+    lo: float | None = None
+    hi: float | None = None
+    lo_open: bool = False
+    choices: tuple[str, ...] | None = None
+    optional: bool = False
+    hi_open: bool = False
+
+    def range_text(self) -> str:
+        """The allowed range in words, e.g. ``must be > 0``; '' if unbounded."""
+        lo, hi = self.lo, self.hi
+        if lo is not None and hi is not None:
+            left = "(" if self.lo_open else "["
+            right = ")" if self.hi_open else "]"
+            return f"must be in {left}{_num(lo)}, {_num(hi)}{right}"
+        if lo is not None:
+            return f"must be {'>' if self.lo_open else '>='} {_num(lo)}"
+        if hi is not None:
+            return f"must be {'<' if self.hi_open else '<='} {_num(hi)}"
+        return ""
+
+    def in_range(self, value: float) -> bool:
+        """Whether a (finite, converted) number lies in the allowed range."""
+        if self.lo is not None:
+            if value < self.lo or (self.lo_open and value == self.lo):
+                return False
+        if self.hi is not None:
+            if value > self.hi or (self.hi_open and value == self.hi):
+                return False
+        return True
+
+
+def _num(x: float) -> str:
+    """A number as a user reads it in a message (1e+07, 0.5, -180)."""
+    return f"{x:g}"
+
+
+def _f(default, units, doc, **kw) -> Key:
+    return Key(default, float, units, doc, **kw)
+
+
+def _i(default, units, doc, **kw) -> Key:
+    return Key(default, int, units, doc, **kw)
+
+
+def _b(default, doc) -> Key:
+    return Key(default, bool, "-", doc)
+
+
+def _s(default, doc, choices) -> Key:
+    return Key(default, str, "-", doc, choices=tuple(choices))
+
+
+_POS = {"lo": 0.0, "lo_open": True}
+_NONNEG = {"lo": 0.0}
+_MASS_MATRIX = ("consistent", "lumped")
+_SOLVERS = ("tsit5", "dopri5", "dopri8", "heun", "bosh3", "ralston", "midpoint", "euler")
+
+SECTION_DOCS: Mapping[str, str] = MappingProxyType(
+    {
+        "hub": "The rigid central hub (a cylinder).",
+        "main_tether": "The charged main tethers, radial from the hub to the remote units.",
+        "aux_tether": "The uncharged auxiliary tethers joining neighbouring remote units.",
+        "remote_unit": "The point-mass remote units at the main tether tips.",
+        "attitude": "Initial sail angle and the position of the spin plane on the hub.",
+        "environment": "The Sun's gravity and the solar wind.",
+        "control": "Spin-rate control by hub torque and remote-unit thrusters.",
+        "deployment": "Reeling the main tethers out from the hub.",
+        "initial": "The initial state.",
+        "solver": "Time integration and constraint handling.",
+        "output": "Run length, saving and progress reporting.",
+    }
+)
+
+_SCHEMA: dict[str, dict[str, Key]] = {
+    "hub": {
+        "mass": _f(1000.0, "kg", "Hub mass.", **_POS),
+        "radius": _f(1.0, "m", "Hub cylinder radius.", **_POS),
+        "height": _f(1.0, "m", "Hub cylinder height along the spin axis Xb.", **_POS),
+        "spin_rate": _f(0.004, "rad/s", "Initial spin rate about Xb."),
+    },
+    "main_tether": {
+        "count": _i(12, "1", "Number of main tethers.", lo=1, hi=64),
+        "length": _f(10000.0, "m", "Unstretched length of each main tether.", **_POS),
+        "youngs_modulus": _f(70e9, "Pa", "Young's modulus of the main tether.", **_POS),
+        "linear_density": _f(1.155e-5, "kg/m", "Mass per unit length of the main tether.", **_POS),
+        "radius": _f(3.69e-5, "m", "Main tether wire radius (also the thrust wire radius r_w).", **_POS),
+        "elements": _i(10, "1", "Finite elements per main tether.", lo=1, hi=400),
+        "mass_matrix": _s("consistent", "Element mass matrix of the main tether.", _MASS_MATRIX),
+        "voltage": _f(20000.0, "V", "Main tether potential relative to the plasma.", **_NONNEG),
+        "damping": _f(0.0, "s", "Kelvin-Voigt retardation time: stress = E (eps + damping deps/dt).", **_NONNEG),
+    },
+    "aux_tether": {
+        "enabled": _b(True, "Whether the auxiliary ring of tethers is present."),
+        "youngs_modulus": _f(2.5e9, "Pa", "Young's modulus of the auxiliary tether.", **_POS),
+        "linear_density": _f(2.705e-4, "kg/m", "Mass per unit length of the auxiliary tether.", **_POS),
+        "radius": _f(2.462e-5, "m", "Auxiliary tether radius.", **_POS),
+        "length": _f(
+            None, "m", "Unstretched length; unset: the remote-unit chord 2 (r + L) sin(pi/m).",
+            optional=True, **_POS,
+        ),
+        "elements": _i(4, "1", "Finite elements per auxiliary tether.", lo=1, hi=400),
+        "mass_matrix": _s("consistent", "Element mass matrix of the auxiliary tether.", _MASS_MATRIX),
+        "damping": _f(0.0, "s", "Kelvin-Voigt retardation time of the auxiliary tether.", **_NONNEG),
+    },
+    "remote_unit": {
+        "mass": _f(1.5, "kg", "Mass of each remote unit.", **_NONNEG),
+    },
+    "attitude": {
+        "sail_angle_deg": _f(0.0, "deg", "Initial sail angle: spin axis turned from the sun line about Zs.", lo=-180.0, hi=180.0),
+        "configuration": _s("II", "Spin plane at the hub's bottom (I), middle (II) or top (III).", ("I", "II", "III")),
+        "spin_plane_offset": _f(
+            None, "m", "Spin plane position along Xb from the hub centre; overrides configuration.",
+            optional=True, lo=-1e3, hi=1e3,
+        ),
+    },
+    "environment": {
+        "sun_distance_au": _f(1.0, "au", "Initial heliocentric distance of the centre of mass.", lo=0.0, lo_open=True, hi=100.0),
+        "solar_wind_speed": _f(4.0e5, "m/s", "Radial solar wind speed.", **_NONNEG),
+        "electron_density_1au": _f(7.3e6, "m^-3", "Solar wind electron density at 1 au (scales as r^-2).", **_POS),
+        "electron_temperature_ev": _f(12.0, "eV", "Solar wind electron temperature.", **_POS),
+        "thrust_coefficient": _f(11.74, "1", "Thrust law coefficient K (paper 11.74; Janhunen & Sandroos 2007 use 3.09).", **_NONNEG),
+        "gravity": _b(True, "Whether solar gravity acts."),
+        "thrust": _b(True, "Whether the solar wind thrust acts on the main tethers."),
+        "temperature_scaling": _b(False, "Whether the electron temperature scales as r^(-1/3)."),
+    },
+    "control": {
+        "mode": _s("none", "Which actuators control the spin rate.", ("none", "hub", "hub+remote")),
+        "desired_spin_rate": _f(0.0045, "rad/s", "Target spin rate w_des."),
+        "gain_hub": _f(0.0, "N m s", "Hub torque gain kappa_c.", **_NONNEG),
+        "gain_remote": _f(0.0, "N s", "Remote-unit force gain kappa_t.", **_NONNEG),
+        "max_torque": _f(0.01, "N m", "Saturation of the hub control torque.", **_POS),
+        "max_force": _f(0.01, "N", "Saturation of each remote-unit control force.", **_POS),
+        "saturation": _s("clip", "Saturation law: hard clip or a smooth variant.", ("clip", "smooth")),
+        "start": _f(0.0, "s", "Time the control switches on.", **_NONNEG),
+        "stop": _f(None, "s", "Time the control switches off; unset: the end of the run.", optional=True, **_NONNEG),
+    },
+    "deployment": {
+        "enabled": _b(False, "Whether the main tethers are reeled out during the run."),
+        "initial_length": _f(1000.0, "m", "Main tether length when deployment starts.", **_POS),
+        "final_length": _f(10000.0, "m", "Main tether length when deployment ends.", **_POS),
+        "speed": _f(0.5, "m/s", "Reel-out speed.", **_NONNEG),
+        "start": _f(0.0, "s", "Time the reel-out starts.", **_NONNEG),
+    },
+    "initial": {
+        "state": _s("unstretched", "Start from unstretched tethers or the spinning static equilibrium.", ("unstretched", "equilibrium")),
+    },
+    "solver": {
+        "method": _s("dopri8", "Runge-Kutta method (diffrax).", _SOLVERS),
+        "adaptive": _b(True, "Adaptive step size (PID controller) or fixed steps of dt0."),
+        "rtol": _f(1e-8, "1", "Relative tolerance of the step-size controller.", lo=0.0, lo_open=True, hi=1.0, hi_open=True),
+        "atol": _f(1e-8, "1", "Absolute tolerance of the step-size controller.", **_POS),
+        "dt0": _f(0.01, "s", "Initial (or fixed) step size.", **_POS),
+        "max_steps": _i(10_000_000, "1", "Maximum number of solver steps.", lo=1),
+        "constraint_tolerance": _f(1e-10, "1", "Tolerance on the constraint residuals.", **_POS),
+        "constraint_stabilization": _f(1.0, "1/s", "Baumgarte stabilisation rate of the constraint drift.", **_NONNEG),
+        "tension_model": _s("hard", "Slack tether law: hard max(eps, 0) or a softplus.", ("hard", "smooth")),
+        "smooth_strain_width": _f(1e-7, "1", "Softplus width in strain for the smooth tension model.", **_POS),
+    },
+    "output": {
+        "duration": _f(54000.0, "s", "Simulated time (15 h).", **_POS),
+        "save_interval": _f(60.0, "s", "Interval between saved samples.", **_POS),
+        "progress": _b(True, "Whether to show a progress bar."),
+        "checkpoint_interval": _f(None, "s", "Simulated time between checkpoints; unset: no checkpoints.", optional=True, **_POS),
+    },
+}
+
+SCHEMA: Mapping[str, Mapping[str, Key]] = MappingProxyType(
+    {name: MappingProxyType(keys) for name, keys in _SCHEMA.items()}
+)
+
+_DOTTED = tuple(f"{s}.{k}" for s, keys in SCHEMA.items() for k in keys)
+
+
+def iter_keys() -> Iterator[tuple[str, Key]]:
+    """Yield ``(dotted_key, Key)`` for every key, in schema order."""
+    for section, keys in SCHEMA.items():
+        for name, key in keys.items():
+            yield f"{section}.{name}", key
+
+
+# --------------------------------------------------------------------------
+# Names and suggestions
+
+
+def _suggest(word: str, candidates, prefix: str = "") -> str:
+    """'; did you mean 'x'?' for the nearest candidate, or ''."""
+    close = difflib.get_close_matches(word, list(candidates), n=1, cutoff=0.6)
+    return f"; did you mean '{prefix}{close[0]}'?" if close else ""
+
+
+def _elsewhere(name: str) -> str:
+    """'; did you mean 'a.name' or 'b.name'?' for sections holding key name."""
+    homes = [d for d in _DOTTED if d.endswith("." + name)]
+    return f"; did you mean {' or '.join(repr(h) for h in homes)}?" if homes else ""
+
+
+def _unknown_section(section: str) -> ConfigError:
+    hint = _suggest(section, SCHEMA) or _elsewhere(section)
+    if not hint:
+        hint = f"; sections are {', '.join(SCHEMA)}"
+    return ConfigError(f"unknown section '{section}'{hint}")
+
+
+def _unknown_key(section: str, name: str) -> ConfigError:
+    dotted = f"{section}.{name}"
+    hint = _suggest(name, SCHEMA[section], prefix=f"{section}.")
+    hint = hint or _elsewhere(name) or _suggest(dotted, _DOTTED)
+    if not hint:
+        hint = f"; keys of [{section}] are {', '.join(SCHEMA[section])}"
+    return ConfigError(f"unknown key '{dotted}'{hint}")
+
+
+def _split_dotted(dotted: str) -> tuple[str, str]:
+    """``'a.b'`` -> ``('a', 'b')``, checked against the schema."""
+    section, dot, name = dotted.partition(".")
+    if not dot or not name or "." in name:
+        hint = _elsewhere(dotted) or _suggest(dotted, _DOTTED)
+        raise ConfigError(f"'{dotted}' is not a 'section.key' name{hint}")
+    if section not in SCHEMA:
+        hint = _suggest(dotted, _DOTTED)
+        if hint:
+            raise ConfigError(f"unknown key '{dotted}'{hint}")
+        raise _unknown_section(section)
+    if name not in SCHEMA[section]:
+        raise _unknown_key(section, name)
+    return section, name
+
+
+# --------------------------------------------------------------------------
+# Value checks
+
+
+def _bad(dotted: str, value: Any, rule: str) -> ConfigError:
+    return ConfigError(f"{dotted} = {value!r}: {rule}")
+
+
+def _coerce(dotted: str, key: Key, value: Any) -> Any:
+    """Check one value against its key; return it converted to the key's kind."""
+    if value is None:
+        if key.optional:
+            return None
+        raise _bad(dotted, value, f"expected {_kind_word(key)}, got None")
+    if key.kind is bool:
+        if not isinstance(value, bool):
+            raise _bad(dotted, value, f"expected true or false, got {type(value).__name__}")
+        return value
+    if key.kind is str:
+        if not isinstance(value, str):
+            raise _bad(dotted, value, f"expected a string, got {type(value).__name__}")
+        if key.choices is not None and value not in key.choices:
+            options = ", ".join(repr(c) for c in key.choices)
+            hint = _suggest(value, key.choices)
+            raise _bad(dotted, value, f"must be one of {options}{hint}")
+        return value
+    number = _number(dotted, key, value)
+    if not key.in_range(number):
+        raise _bad(dotted, value, key.range_text())
+    return number
+
+
+def _kind_word(key: Key) -> str:
+    """What a key expects, with its range: 'an integer (must be in [1, 64])'."""
+    word = {float: "a number", int: "an integer", bool: "true or false", str: "a string"}[key.kind]
+    return f"{word} ({key.range_text()})" if key.range_text() else word
+
+
+def _number(dotted: str, key: Key, value: Any) -> float | int:
+    """A finite float or integral int for a numeric key."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise _bad(dotted, value, f"expected {_kind_word(key)}, got {type(value).__name__}")
+    if not math.isfinite(value):
+        raise _bad(dotted, value, "must be a finite number")
+    if key.kind is float:
+        return float(value)
+    if isinstance(value, numbers.Integral):
+        return int(value)
+    if float(value).is_integer():
+        return int(value)
+    raise _bad(dotted, value, f"expected {_kind_word(key)}")
+
+
+def _check_consistency(v: Mapping[str, Mapping[str, Any]]) -> None:
+    """Cross-key checks: combinations that are each valid but not together."""
+    mt, aux, dep, ctl, out, sol = (
+        v["main_tether"], v["aux_tether"], v["deployment"], v["control"], v["output"], v["solver"],
+    )
+    if aux["enabled"] and mt["count"] < 3:
+        raise ConfigError(
+            f"aux_tether.enabled = true with main_tether.count = {mt['count']}: "
+            "an auxiliary ring needs at least 3 main tethers (set aux_tether.enabled = false)"
+        )
+    if dep["enabled"] and dep["final_length"] < dep["initial_length"]:
+        raise ConfigError(
+            f"deployment.final_length = {dep['final_length']!r} is less than "
+            f"deployment.initial_length = {dep['initial_length']!r}: "
+            "tethers are reeled out, so final_length must be >= initial_length"
+        )
+    if ctl["stop"] is not None and ctl["stop"] < ctl["start"]:
+        raise ConfigError(
+            f"control.stop = {ctl['stop']!r} is before control.start = {ctl['start']!r}: "
+            "control.stop must be >= control.start"
+        )
+    if ctl["mode"] != "none" and ctl["start"] >= out["duration"]:
+        raise ConfigError(
+            f"control.start = {ctl['start']!r} with output.duration = {out['duration']!r}: "
+            "the control window starts after the run ends (control.start must be < output.duration)"
+        )
+    if out["save_interval"] > out["duration"]:
+        raise ConfigError(
+            f"output.save_interval = {out['save_interval']!r}: must be <= "
+            f"output.duration = {out['duration']!r}"
+        )
+    if sol["dt0"] > out["duration"]:
+        raise ConfigError(
+            f"solver.dt0 = {sol['dt0']!r}: must be <= output.duration = {out['duration']!r}"
+        )
+
+
+def _resolve(sections: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
+    """Validate user sections and fill in defaults; return nested plain dicts."""
+    for section, given in sections.items():
+        if section not in SCHEMA:
+            raise _unknown_section(section)
+        if not isinstance(given, Mapping):
+            raise ConfigError(
+                f"section '{section}' must be a table of keys, got {type(given).__name__} {given!r}"
+            )
+        for name in given:
+            if name not in SCHEMA[section]:
+                raise _unknown_key(section, str(name))
+    values: dict[str, dict[str, Any]] = {}
+    for section, keys in SCHEMA.items():
+        given = sections.get(section, {})
+        values[section] = {
+            name: _coerce(f"{section}.{name}", key, given.get(name, key.default))
+            for name, key in keys.items()
+        }
+    _check_consistency(values)
+    return values
+
+
+# --------------------------------------------------------------------------
+# Config
+
+
+class Section(Mapping):
+    """A read-only namespace of one section's resolved values."""
+
+    __slots__ = ("_name", "_values")
+
+    def __init__(self, name: str, values: Mapping[str, Any]):
+        object.__setattr__(self, "_name", name)
+        object.__setattr__(self, "_values", MappingProxyType(dict(values)))
+
+    def __getattr__(self, name: str) -> Any:
+        if name.startswith("_"):
+            raise AttributeError(name)
+        try:
+            return self._values[name]
+        except KeyError:
+            raise AttributeError(str(_unknown_key(self._name, name))) from None
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        raise AttributeError(f"{self._name} is read-only; use Config.replace")
+
+    def __delattr__(self, name: str) -> None:
+        raise AttributeError(f"{self._name} is read-only")
+
+    def __getitem__(self, name: str) -> Any:
+        return self._values[name]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._values)
+
+    def __len__(self) -> int:
+        return len(self._values)
+
+    def __dir__(self):
+        return list(self._values)
+
+    def __repr__(self) -> str:
+        body = ", ".join(f"{k}={v!r}" for k, v in self._values.items())
+        return f"{self._name}({body})"
+
+    def __reduce__(self):
+        return (Section, (self._name, dict(self._values)))
+
+
+class Config:
+    """An immutable, validated E-sail configuration.
+
+    ``Config(main_tether={"length": 100.0})``: each keyword is a section given
+    as a dict; unspecified keys take their defaults. Raises ConfigError.
+    """
+
+    __slots__ = ("_sections",)
+
+    def __init__(self, **sections: Mapping[str, Any]):
+        values = _resolve(sections)
+        object.__setattr__(
+            self, "_sections",
+            MappingProxyType({name: Section(name, v) for name, v in values.items()}),
+        )
+
+    def __getattr__(self, name: str) -> Section:
+        if name.startswith("_"):
+            raise AttributeError(name)
+        try:
+            return self._sections[name]
+        except KeyError:
+            raise AttributeError(str(_unknown_section(name))) from None
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        raise AttributeError("Config is immutable; use replace() or with_overrides()")
+
+    def __delattr__(self, name: str) -> None:
+        raise AttributeError("Config is immutable")
+
+    def __dir__(self):
+        return [*SCHEMA, *(m for m in type(self).__dict__ if not m.startswith("_"))]
+
+    def __getitem__(self, dotted: str) -> Any:
+        """The value of a dotted key, e.g. ``cfg["main_tether.length"]``."""
+        try:
+            section, name = _split_dotted(dotted)
+        except ConfigError as err:
+            raise KeyError(str(err)) from None
+        return self._sections[section][name]
+
+    def __contains__(self, dotted: object) -> bool:
+        return isinstance(dotted, str) and dotted in _DOTTED
+
+    def _items(self) -> tuple[tuple[str, Any], ...]:
+        return tuple(
+            (f"{s}.{k}", v) for s, sec in self._sections.items() for k, v in sec.items()
+        )
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Config):
+            return NotImplemented
+        return self._items() == other._items()
+
+    def __hash__(self) -> int:
+        return hash(self._items())
+
+    def __repr__(self) -> str:
+        changed = self._changed()
+        body = ", ".join(f"{s}={v!r}" for s, v in changed.items())
+        return f"Config({body})"
+
+    def __reduce__(self):
+        return (_rebuild, (self._nested(),))
+
+    def _changed(self) -> dict[str, dict[str, Any]]:
+        """The values that differ from the defaults, by section."""
+        changed: dict[str, dict[str, Any]] = {}
+        for dotted, value in self._items():
+            section, name = dotted.split(".")
+            if value != SCHEMA[section][name].default:
+                changed.setdefault(section, {})[name] = value
+        return changed
+
+    def _nested(self) -> dict[str, dict[str, Any]]:
+        return {s: dict(sec) for s, sec in self._sections.items()}
+
+    def replace(self, **changes: Any) -> Config:
+        """A new validated Config with dotted keys and/or sections changed.
+
+        ``cfg.replace(**{"main_tether.length": 5.0})`` or
+        ``cfg.replace(main_tether={"length": 5.0})`` (merged into the section).
+        """
+        nested = self._nested()
+        for name, value in changes.items():
+            if "." in name:
+                section, key = _split_dotted(name)
+                nested[section][key] = value
+                continue
+            if name not in SCHEMA:
+                raise _unknown_section(name)
+            if not isinstance(value, Mapping):
+                raise ConfigError(
+                    f"section '{name}' must be given as a dict, got {type(value).__name__} {value!r}"
+                )
+            nested[name].update(value)
+        return Config(**nested)
+
+    def with_overrides(self, overrides) -> Config:
+        """A new Config from ``"section.key=value"`` strings (command-line style)."""
+        changes: dict[str, Any] = {}
+        for text in overrides:
+            dotted, value = parse_override(text)
+            changes[dotted] = value
+        return self.replace(**changes)
+
+    def to_dict(self) -> dict[str, dict[str, Any]]:
+        """Nested plain dict of all values; unset optional keys (None) omitted."""
+        out: dict[str, dict[str, Any]] = {}
+        for section, sec in self._sections.items():
+            kept = {k: v for k, v in sec.items() if v is not None}
+            if kept:
+                out[section] = kept
+        return out
+
+    def to_toml(self) -> str:
+        """The resolved config as TOML text; ``load_config_text`` reads it back."""
+        return tomli_w.dumps(self.to_dict())
+
+    def warnings(self) -> list[str]:
+        """Implausible but valid settings, as human-readable sentences."""
+        notes = [_density_warning(self, "main_tether", "aluminium", 2700.0)]
+        if self.aux_tether.enabled:
+            notes.append(_density_warning(self, "aux_tether", "Kapton", 1420.0))
+        return [n for n in notes if n]
+
+
+def _rebuild(nested: dict[str, dict[str, Any]]) -> Config:
+    return Config(**nested)
+
+
+_DENSITY_RANGE = (100.0, 25000.0)
+
+
+def _density_warning(cfg: Config, section: str, material: str, rho: float) -> str:
+    """A warning if a tether's implied material density is implausible, else ''."""
+    sec = cfg._sections[section]
+    area = math.pi * sec["radius"] ** 2
+    density = sec["linear_density"] / area
+    lo, hi = _DENSITY_RANGE
+    if lo <= density <= hi:
+        return ""
+    return (
+        f"{section}: implied material density linear_density / (pi radius^2) = "
+        f"{density:.4g} kg/m^3 is outside [{lo:g}, {hi:g}] kg/m^3; a {material} tether "
+        f"({rho:g} kg/m^3) of radius {sec['radius']:g} m would have "
+        f"{section}.linear_density = {rho * area:.4g} kg/m"
+    )
+
+
+# --------------------------------------------------------------------------
+# Parsing override strings
+
+_TRUE = {"true", "1", "yes", "on"}
+_FALSE = {"false", "0", "no", "off"}
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """``"section.key=value"`` -> ``("section.key", value)`` parsed by the key's kind."""
+    dotted, eq, raw = text.partition("=")
+    dotted, raw = dotted.strip(), raw.strip()
+    if not eq or not dotted:
+        raise ConfigError(f"bad override {text!r}: expected 'section.key=value'")
+    section, name = _split_dotted(dotted)
+    return dotted, _parse_value(dotted, SCHEMA[section][name], raw)
+
+
+def _parse_value(dotted: str, key: Key, raw: str) -> Any:
+    """Parse the text of one override value by the key's kind."""
+    if key.optional and raw.lower() in ("none", "null"):
+        return None
+    if key.kind is str:
+        if len(raw) >= 2 and raw[0] == raw[-1] and raw[0] in "'\"":
+            return raw[1:-1]
+        return raw
+    if key.kind is bool:
+        word = raw.lower()
+        if word in _TRUE or word in _FALSE:
+            return word in _TRUE
+        raise _bad(dotted, raw, "expected true/false, 1/0 or yes/no")
+    try:
+        return int(raw) if key.kind is int and _looks_int(raw) else float(raw)
+    except ValueError:
+        raise _bad(dotted, raw, f"expected {_kind_word(key)}") from None
+
+
+def _looks_int(raw: str) -> bool:
+    try:
+        int(raw)
+    except ValueError:
+        return False
+    return True
+
+
+# --------------------------------------------------------------------------
+# Loading
+
+
+def load_config_text(text: str, source: str = "<string>") -> Config:
+    """A Config from TOML text; TOML syntax errors become ConfigError."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(f"{source}: invalid TOML: {err}") from None
+    return Config(**data)
+
+
+def load_config(path: str | Path) -> Config:
+    """A Config from a TOML file. Raises OSError if unreadable, else ConfigError."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as err:
+        raise ConfigError(f"{path}: not a UTF-8 TOML file ({err.reason} at byte {err.start})") from None
+    return load_config_text(text, source=str(path))
+
+
+def default_config() -> Config:
+    """The paper's default case (Table 1)."""
+    return Config()
+
+
+# --------------------------------------------------------------------------
+# Derived quantities
+
+
+_CONFIGURATION_OFFSET = {"I": -0.5, "II": 0.0, "III": 0.5}
+
+
+def spin_plane_offset(cfg: Config) -> float:
+    """Spin-plane position along Xb from the hub centre (m).
+
+    ``attitude.spin_plane_offset`` if set, else by configuration:
+    I: -height/2, II: 0, III: +height/2.
+    """
+    given = cfg.attitude.spin_plane_offset
+    if given is not None:
+        return float(given)
+    return _CONFIGURATION_OFFSET[cfg.attitude.configuration] * cfg.hub.height
+
+
+def aux_length(cfg: Config) -> float:
+    """Unstretched auxiliary tether length (m): given, or the chord 2 (r + L) sin(pi/m)."""
+    given = cfg.aux_tether.length
+    if given is not None:
+        return float(given)
+    span = cfg.hub.radius + cfg.main_tether.length
+    return 2.0 * span * math.sin(math.pi / cfg.main_tether.count)

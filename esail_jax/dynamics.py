@@ -1,0 +1,219 @@
+"""The E-sail equations of motion: forces, control, constraint solve, accelerations.
+
+The vector field is a chain of small named stages (MODEL.md sections 2-5, 7):
+hub kinematics -> tether forces -> environment and thrust -> control ->
+constraint solve -> accelerations. :func:`evaluate` returns every stage's
+result, so the observables reuse exactly what the integrator saw.
+"""
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from . import environment, hub, tether
+from .constants import MU_SUN
+from .system import _chain_mass_action, chain_forces, nodes, scatter
+
+
+class State(NamedTuple):
+    """Integrator state: coordinates and their rates, each (3, n), relative to the reference orbit."""
+
+    q: jax.Array
+    qd: jax.Array
+
+
+def ends(chain):
+    """Element end nodes ``(xa, xb)`` (k, t, e) of a chain of nodes (k, t, e+1)."""
+    return chain[:, :, :-1], chain[:, :, 1:]
+
+
+def _unit(v, axis=0):
+    """Unit vector along ``axis`` with a gradient-safe norm."""
+    n2 = jnp.sum(v * v, axis=axis, keepdims=True)
+    safe = jnp.where(n2 > 0, n2, 1.0)
+    return jnp.where(n2 > 0, v / jnp.sqrt(safe), 0.0 * v)
+
+
+def spin_normal(ru, sun_dir):
+    """Spin-plane normal ``n`` (3,): normalised ``sum b_i x b_(i+1)``, oriented away from the Sun.
+
+    ``ru`` (3, m) remote-unit positions relative to the hub CM.
+    """
+    s = jnp.sum(jnp.cross(ru, jnp.roll(ru, -1, axis=1), axis=0), axis=1)
+    n = _unit(s)
+    return jnp.where(n @ sun_dir < 0, -n, n)
+
+
+def sail_spin_rate(b, bd, masses, n):
+    """E-sail spin rate ``w_t`` (rad/s) of the remote units about ``n``.
+
+    ``sum m_i (b_i x db_i/dt).n / sum m_i |b_i x n|^2`` for ``b`` (3, m) from the hub CM.
+    """
+    h = jnp.sum(masses * (n @ jnp.cross(b, bd, axis=0)))
+    bn = jnp.cross(b, n[:, None], axis=0)
+    return h / jnp.sum(masses * jnp.sum(bn * bn, axis=0))
+
+
+def saturate(x, limit, smooth):
+    """Clip ``x`` to ``[-limit, limit]``; smooth variant ``limit tanh(x / limit)``."""
+    if smooth:
+        return limit * jnp.tanh(x / limit)
+    return jnp.clip(x, -limit, limit)
+
+
+class Evaluation(NamedTuple):
+    """Everything computed for one right-hand side (arrays, SI units)."""
+
+    accel: jax.Array  # (3, n) coordinate accelerations
+    hub: jax.Array  # (3, 4) hub points
+    hub_rate: jax.Array  # (3, 4)
+    main: jax.Array  # (3, m, Ne+1) main-tether node positions (rel. reference)
+    main_rate: jax.Array
+    aux: jax.Array  # (3, m_aux, Na+1)
+    aux_rate: jax.Array
+    ref_pos: jax.Array  # (3,) reference-orbit position (heliocentric)
+    ref_vel: jax.Array
+    tension_main: jax.Array  # (m, Ne) element tensions
+    tension_aux: jax.Array  # (m_aux, Na)
+    thrust_nodes: jax.Array  # (3, m, Ne+1) consistent nodal thrust
+    anchor_force: jax.Array  # (3, m) force of each main tether on the hub
+    spin_normal: jax.Array  # (3,)
+    sail_spin_rate: jax.Array  # ()
+    control_torque: jax.Array  # (3,) inertial hub control torque
+    control_force: jax.Array  # (3, m) remote-unit control forces
+    multipliers: jax.Array  # (6,) hub constraint multipliers
+
+
+def _tidal_nodes(chain, l0, rho, tidal, lumped):
+    """Consistent nodal gravity (3, t, e+1) on a chain in the linear tidal field ``tidal`` (3, 3).
+
+    ``g(ref + x) - g(ref) = G x + O(|x|^2 / R^4)``: over a 10 km sail 100 km
+    from the reference the neglected term is ~1e-15 m/s^2. The integral of
+    ``N^T rho G x`` over linear elements is the consistent mass action on
+    ``G x``; ``lumped`` is ignored here on purpose (the load is integrated
+    exactly, whichever mass matrix is used).
+    """
+    del lumped
+    return _chain_mass_action(jnp.einsum("ij,jte->ite", tidal, chain), l0, rho, False)
+
+
+def tidal_tensor(ref, mu):
+    """Gravity-gradient tensor (3, 3) 1/s^2 at ``ref``: ``-(mu/r^3) (I - 3 rhat rhat^T)``."""
+    r2 = ref @ ref
+    rhat = ref / jnp.sqrt(r2)
+    return -mu / (r2 * jnp.sqrt(r2)) * (jnp.eye(3) - 3.0 * jnp.outer(rhat, rhat))
+
+
+def _thrust_nodes(main, sun_pos, p):
+    """Consistent nodal thrust (3, m, Ne+1) on the charged main tethers (27)-(28).
+
+    Plasma density, temperature and the (radial) wind direction are taken at
+    the hub CM ``sun_pos``: across a 10 km sail at 1 au they vary by ~1e-7
+    relative. The load is then uniform along each element and acts over its
+    current length; half goes to each node (exact consistent integration).
+    """
+    xa, xb = ends(main)
+    dx = xb - xa
+    length = jnp.sqrt(jnp.sum(dx * dx, axis=0))
+    tangent = _unit(dx)
+    density, temp = environment.plasma_at(
+        sun_pos, p.electron_density_1au, p.electron_temperature_ev, p.temperature_scaling
+    )
+    wind = (p.solar_wind_speed * _unit(sun_pos))[:, None, None]
+    f = environment.thrust_per_length(
+        tangent, wind, density, temp, p.voltage, p.main_radius, p.thrust_coefficient
+    )
+    half = 0.5 * p.thrust * f * length
+    return chain_forces(half, half)
+
+
+def evaluate(t, state, system):
+    """All forces, the constraint solve and the accelerations at time ``t`` (s)."""
+    s, p = system.structure, system.params
+    q, qd = state
+    ref_pos, ref_vel = environment.reference_orbit(t, p.sun_distance, MU_SUN, p.gravity)
+
+    with jax.named_scope("kinematics"):
+        ph, main, aux = nodes(q, s, system.anchor_coeffs)
+        phd, main_d, aux_d = nodes(qd, s, system.anchor_coeffs)
+        frame = hub.frame(ph, system.d)
+        omega = hub.angular_velocity(ph, phd, system.d)
+        ru, ru_d = main[:, :, -1] - ph[:, :1], main_d[:, :, -1] - phd[:, :1]
+        sun_dir = _unit(ref_pos + ph[:, 0])
+        n = spin_normal(ru, sun_dir)
+        ru_masses = jnp.full((s.count,), p.remote_unit_mass)
+        w_t = sail_spin_rate(ru, ru_d, ru_masses, n)
+
+    with jax.named_scope("tether_forces"):
+        sw = system.smooth_width
+        args = (*ends(main), *ends(main_d), system.l0_main, system.ea_main, p.main_damping, sw)
+        f_main = chain_forces(*tether.internal_forces(*args))
+        tension_main = tether.tension(*args)
+        if s.aux:
+            args = (*ends(aux), *ends(aux_d), system.l0_aux, system.ea_aux, p.aux_damping, sw)
+            f_aux = chain_forces(*tether.internal_forces(*args))
+            tension_aux = tether.tension(*args)
+        else:
+            f_aux = jnp.zeros_like(aux)
+            tension_aux = jnp.zeros((0, s.aux_elements))
+
+    with jax.named_scope("environment"):
+        g_hub = p.gravity * p.hub_mass * environment.relative_gravity(ref_pos, ph[:, 0], MU_SUN)
+        tau_gg = p.gravity * hub.gravity_gradient_torque(ref_pos + ph[:, 0], frame, system.inertia_b, MU_SUN)
+        f_hub = hub.torque_force(tau_gg, ph).at[:, 0].add(g_hub)
+        tidal = p.gravity * tidal_tensor(ref_pos, MU_SUN)
+        f_main = f_main + _tidal_nodes(main, system.l0_main, p.main_linear_density, tidal, s.main_lumped)
+        g_ru = environment.relative_gravity(ref_pos, main[:, :, -1], MU_SUN)
+        f_main = f_main.at[:, :, -1].add(p.gravity * p.remote_unit_mass * g_ru)
+        if s.aux:
+            f_aux = f_aux + _tidal_nodes(aux, system.l0_aux, p.aux_linear_density, tidal, s.aux_lumped)
+        thrust_nodes = _thrust_nodes(main, ref_pos + ph[:, 0], p)
+        f_main = f_main + thrust_nodes
+
+    with jax.named_scope("control"):
+        active = jnp.where((t >= p.control_start) & (t < p.control_stop), 1.0, 0.0)
+        x_b = frame[:, 0]
+        tau_c = jnp.zeros(3)
+        f_ru = jnp.zeros((3, s.count))
+        if s.control_mode in ("hub", "hub+remote"):
+            w_c = omega @ x_b
+            torque = saturate(p.gain_hub * (p.desired_spin_rate - w_c), p.max_torque, s.smooth_saturation)
+            tau_c = active * torque * x_b
+            f_hub = f_hub + hub.torque_force(tau_c, ph)
+        if s.control_mode == "hub+remote":
+            force = saturate(p.gain_remote * (p.desired_spin_rate - w_t), p.max_force, s.smooth_saturation)
+            f_ru = active * force * _unit(jnp.cross(n[:, None], ru, axis=0))
+            f_main = f_main.at[:, :, -1].add(f_ru)
+
+    with jax.named_scope("constraint_solve"):
+        force = scatter(f_hub, f_main, f_aux, s, system.anchor_coeffs)
+        a0 = force @ system.mass_inv
+        jac = hub.constraint_jacobian(ph)
+        schur = jnp.einsum("kai,ab,lbi->kl", jac, system.mass_inv_hub[:, :4], jac)
+        beta = p.constraint_stabilization
+        rhs = (
+            jnp.einsum("kai,ia->k", jac, a0[:, :4])
+            + hub.constraint_curvature(phd)
+            + 2.0 * beta * hub.constraint_rate(ph, phd)
+            + beta**2 * hub.constraints(ph, system.d)
+        )
+        lam = jnp.linalg.solve(schur, rhs)
+        accel = a0 - jnp.einsum("kai,k->ia", jac, lam) @ system.mass_inv_hub
+
+    with jax.named_scope("reactions"):
+        _, main_dd, _ = nodes(accel, s, system.anchor_coeffs)
+        inertia = _chain_mass_action(main_dd, system.l0_main, p.main_linear_density, s.main_lumped)
+        anchor_force = f_main[:, :, 0] - inertia[:, :, 0]
+
+    return Evaluation(
+        accel=accel, hub=ph, hub_rate=phd, main=main, main_rate=main_d, aux=aux, aux_rate=aux_d,
+        ref_pos=ref_pos, ref_vel=ref_vel, tension_main=tension_main, tension_aux=tension_aux,
+        thrust_nodes=thrust_nodes, anchor_force=anchor_force, spin_normal=n, sail_spin_rate=w_t,
+        control_torque=tau_c, control_force=f_ru, multipliers=lam,
+    )
+
+
+def vector_field(t, state, system):
+    """diffrax vector field: ``d/dt (q, q') = (q', q'')``."""
+    return State(state.qd, evaluate(t, state, system).accel)

@@ -1,0 +1,127 @@
+"""The central spacecraft (hub) in natural coordinates (MODEL.md section 2).
+
+Hub coordinates are four "points" stored as columns of a ``(3, 4)`` array
+``p = [p_i, p_j, u, v]``: the CM ``p_i``, a second axis point
+``p_j = p_i + d e_x``, and the unit vectors ``u``, ``v`` along ``Yb``, ``Zb``.
+A body point ``(x, y, z)`` sits at ``p @ natural_coefficients(x, y, z, d)``.
+We take ``d = H`` (the hub height), the choice that makes the paper's mass
+matrix (7) exact; the constraints use the same ``d``.
+"""
+
+import jax.numpy as jnp
+
+
+def natural_coefficients(x, y, z, d):
+    """Coefficients ``c = [1 - x/d, x/d, y, z]`` (4,) of body point (x, y, z) m."""
+    c1 = x / d
+    return jnp.stack([1.0 - c1, c1, y * jnp.ones_like(c1), z * jnp.ones_like(c1)])
+
+
+def mass_matrix(mass, radius, height, d):
+    """Scalar NCF mass matrix (4, 4) of a solid cylinder, CM at ``p_i`` (kg, kg m^2).
+
+    The full 12x12 matrix is ``kron(M, I3)``.
+    """
+    a = height**2 / (12.0 * d**2)
+    q = radius**2 / 4.0
+    z = jnp.zeros_like(a)
+    return mass * jnp.array(
+        [[1.0 + a, -a, z, z], [-a, a, z, z], [z, z, q, z], [z, z, z, q]]
+    )
+
+
+def first_moments(mass):
+    """``integral c_k dm`` (4,): the weights that give the hub CM from ``p`` (kg)."""
+    return mass * jnp.array([1.0, 0.0, 0.0, 0.0])
+
+
+def inertia_body(mass, radius, height):
+    """Cylinder inertia about its CM in body axes (3, 3), kg m^2; Xb = symmetry axis."""
+    jt = mass * (3.0 * radius**2 + height**2) / 12.0
+    return jnp.diag(jnp.stack([mass * radius**2 / 2.0, jt, jt]))
+
+
+def frame(p, d):
+    """Rotation body->inertial ``A = [e_x, u, v]`` (3, 3) from hub points ``p`` (3, 4)."""
+    return jnp.stack([(p[:, 1] - p[:, 0]) / d, p[:, 2], p[:, 3]], axis=1)
+
+
+def constraints(p, d):
+    """The six rigid-body constraints (21) (6,), zero on a rigid hub."""
+    e = p[:, 1] - p[:, 0]
+    u, v = p[:, 2], p[:, 3]
+    return jnp.stack([e @ e - d**2, u @ u - 1.0, v @ v - 1.0, e @ u, e @ v, u @ v])
+
+
+def constraint_jacobian(p):
+    """Jacobian of :func:`constraints` w.r.t. the 12 hub coordinates, (6, 4, 3).
+
+    Entry ``[k, a, :]`` is ``d Phi_k / d p[:, a]``.
+    """
+    e = p[:, 1] - p[:, 0]
+    u, v = p[:, 2], p[:, 3]
+    z = jnp.zeros(3)
+    rows = [
+        [-2 * e, 2 * e, z, z],
+        [z, z, 2 * u, z],
+        [z, z, z, 2 * v],
+        [-u, u, e, z],
+        [-v, v, z, e],
+        [z, z, v, u],
+    ]
+    return jnp.stack([jnp.stack(r) for r in rows])
+
+
+def constraint_rate(p, pd):
+    """``Phi_q p'`` (6,): the velocity-level constraint residual."""
+    return jnp.einsum("kai,ia->k", constraint_jacobian(p), pd)
+
+
+def constraint_curvature(pd):
+    """``(d/dt Phi_q) p'`` (6,): the velocity-squared terms of the acceleration constraint."""
+    ed = pd[:, 1] - pd[:, 0]
+    ud, vd = pd[:, 2], pd[:, 3]
+    return 2.0 * jnp.stack([ed @ ed, ud @ ud, vd @ vd, ed @ ud, ed @ vd, ud @ vd])
+
+
+def angular_velocity(p, pd, d):
+    """Inertial angular velocity (3,) rad/s, ``w = 1/2 sum_k e_k x de_k/dt`` (18)."""
+    a = frame(p, d)
+    ad = frame(pd, d)
+    return 0.5 * jnp.sum(jnp.cross(a.T, ad.T), axis=0)
+
+
+def angular_acceleration(p, pdd, d):
+    """Inertial angular acceleration (3,) rad/s^2, ``1/2 sum_k e_k x d2e_k/dt2`` (19)."""
+    return angular_velocity(p, pdd, d)
+
+
+def torque_force(tau, p):
+    """Generalized force (3, 4) of a torque ``tau`` (3,) N m on the hub, (14)-(16).
+
+    ``f1 = tau_perp_u x u`` on ``u`` and ``f2 = tau_par_u x v`` on ``v``; exact
+    by virtual work for a rigid hub, signs kept.
+    """
+    u, v = p[:, 2], p[:, 3]
+    tau_par = (tau @ u) * u
+    tau_perp = tau - tau_par
+    z = jnp.zeros(3)
+    return jnp.stack([z, z, jnp.cross(tau_perp, u), jnp.cross(tau_par, v)], axis=1)
+
+
+def gravity_gradient_torque(r_sun, a, inertia_b, mu):
+    """Gravity-gradient torque (13) (3,) N m about the hub CM.
+
+    ``3 mu / |R|^5  R x (J R)`` with ``R`` (3,) the Sun->CM vector (m),
+    ``a`` the body->inertial rotation and ``inertia_b`` the body inertia.
+    """
+    j = a @ inertia_b @ a.T
+    r2 = r_sun @ r_sun
+    return 3.0 * mu / (r2 * r2 * jnp.sqrt(r2)) * jnp.cross(r_sun, j @ r_sun)
+
+
+def gravity_gradient_potential(r_sun, a, inertia_b, mu):
+    """Potential (J) of the gravity-gradient torque: ``mu/(2R^3) (tr J - 3 R^T J R / R^2)``."""
+    j = a @ inertia_b @ a.T
+    r2 = r_sun @ r_sun
+    return mu / (2.0 * r2 * jnp.sqrt(r2)) * (jnp.trace(j) - 3.0 * (r_sun @ j @ r_sun) / r2)

@@ -1,0 +1,162 @@
+"""Initial states (MODEL.md section 6): unstretched rigid spin, or spinning equilibrium.
+
+Body frame at t = 0: ``Xb = [cos a, sin a, 0]`` (the sun line turned by the
+sail angle ``a`` about ``Zs``), ``Yb = Zs x Xb``, ``Zb = Zs``. Main tether
+``i`` leaves its anchor radially at angle ``2 pi i / m`` from ``Yb`` towards
+``Zb``. Everything rotates rigidly with ``w = Omega0 + w_spin Xb``.
+"""
+
+import jax.numpy as jnp
+import optimistix as optx
+
+from . import tether
+from .constants import MU_SUN
+from .dynamics import State, ends
+from .system import chain_forces, mass_action, nodes, scatter
+
+
+def body_axes(sail_angle):
+    """Initial body axes ``(Xb, Yb, Zb)`` (3,) each, inertial."""
+    c, s = jnp.cos(sail_angle), jnp.sin(sail_angle)
+    z = jnp.zeros_like(c)
+    return jnp.stack([c, s, z]), jnp.stack([-s, c, z]), jnp.stack([z, z, z + 1.0])
+
+
+def initial_omega(system):
+    """Initial inertial angular velocity (3,): orbital rate plus spin about ``Xb``."""
+    p = system.params
+    x_b, _, _ = body_axes(p.sail_angle)
+    orbital = p.gravity * jnp.sqrt(MU_SUN / p.sun_distance**3)
+    return jnp.array([0.0, 0.0, 1.0]) * orbital + p.spin_rate * x_b
+
+
+def _radial_positions(system, stretch_main):
+    """Coordinates q (3, n) with straight radial main tethers and straight aux chords.
+
+    ``stretch_main(s)`` maps the unstretched arc length s (m, from the anchor)
+    to the radial distance beyond the anchor (identity: unstretched).
+    """
+    s, p = system.structure, system.params
+    x_b, y_b, z_b = body_axes(p.sail_angle)
+    hub_pts = jnp.stack([jnp.zeros(3), system.d * x_b, y_b, z_b], axis=1)
+    th = 2.0 * jnp.pi * jnp.arange(s.count) / s.count
+    radial = jnp.cos(th)[None, :] * y_b[:, None] + jnp.sin(th)[None, :] * z_b[:, None]  # (3, m)
+    arc = jnp.cumsum(system.l0_main, axis=1)  # (m, Ne) arc length of nodes 1..Ne
+    dist = p.hub_radius + stretch_main(arc)
+    main = p.spin_plane_offset * x_b[:, None, None] + dist[None] * radial[:, :, None]
+    cols = [hub_pts, main.reshape(3, -1)]
+    if s.aux:
+        ru = main[:, :, -1]
+        nxt = jnp.roll(ru, -1, axis=1)
+        frac = jnp.arange(1, s.aux_elements) / s.aux_elements
+        inner = ru[:, :, None] + (nxt - ru)[:, :, None] * frac[None, None, :]
+        cols.append(inner.reshape(3, -1))
+    return jnp.concatenate(cols, axis=1)
+
+
+def rigid_velocity(q, omega):
+    """Velocities (3, n) of rigid rotation ``omega x r`` about the hub CM.
+
+    Hub points ``p_i`` and ``p_j`` are positions; ``u``, ``v`` are directions.
+    """
+    r = q.at[:, 1:].add(-q[:, :1])
+    r = r.at[:, 2:4].set(q[:, 2:4])
+    r = r.at[:, 0].set(0.0)
+    return jnp.cross(omega[:, None], r, axis=0)
+
+
+def unstretched(system):
+    """The paper's start: straight tethers at nominal length, zero tension, rigid spin."""
+    q = _radial_positions(system, lambda arc: arc)
+    return State(q, rigid_velocity(q, initial_omega(system)))
+
+
+def _tether_forces(q, system):
+    """Elastic generalized force (3, n) at rest (no damping, no environment)."""
+    s = system.structure
+    ph, main, aux = nodes(q, s, system.anchor_coeffs)
+    sw = system.smooth_width
+    rest = lambda c: (*ends(c), *ends(jnp.zeros_like(c)))
+    f_main = chain_forces(*tether.internal_forces(*rest(main), system.l0_main, system.ea_main, 0.0, sw))
+    f_aux = jnp.zeros_like(aux)
+    if s.aux:
+        f_aux = chain_forces(*tether.internal_forces(*rest(aux), system.l0_aux, system.ea_aux, 0.0, sw))
+    return scatter(jnp.zeros_like(ph), f_main, f_aux, s, system.anchor_coeffs)
+
+
+def equilibrium(system, *, rtol=1e-10, atol=1e-10, max_steps=100):
+    """The spinning static equilibrium: pre-stretched tethers, bowed aux chords.
+
+    Solves, for the tether nodes with the hub held, ``F_el(q) + M (w^2 P q) = 0``
+    in the frame spinning at ``w_spin`` about ``Xb`` (``P`` projects onto the
+    spin plane through the hub CM), with Levenberg-Marquardt from the analytic
+    tension of a spinning tether with tip mass and a slightly bowed aux guess
+    (a straight unstretched aux chord has no transverse stiffness).
+    Then adds the rigid-rotation velocities.
+    """
+    s, p = system.structure, system.params
+    w = p.spin_rate
+    ea = system.ea_main
+    length = p.main_length
+    r_tip = p.hub_radius + length
+    rho = p.main_linear_density
+
+    def stretch(arc):
+        # tension T(r) = w^2 [m_ru r_tip + rho (r_tip^2 - r^2)/2]; d(ext)/ds = T/EA
+        r = p.hub_radius + arc
+        tens = w**2 * (p.remote_unit_mass * r_tip + 0.5 * rho * (r_tip**2 - r**2))
+        dens = tens / ea
+        # cumulative elongation by the trapezoid rule on the element grid
+        seg = jnp.diff(jnp.concatenate([jnp.zeros_like(arc[:, :1]), arc], axis=1), axis=1)
+        mid = jnp.concatenate([w**2 * (p.remote_unit_mass * r_tip + 0.5 * rho * (r_tip**2 - p.hub_radius**2)) / ea
+                               * jnp.ones_like(arc[:, :1]), dens], axis=1)
+        ext = jnp.cumsum(0.5 * (mid[:, 1:] + mid[:, :-1]) * seg, axis=1)
+        return arc + ext
+
+    q0 = _radial_positions(system, stretch)
+    force_scale = w**2 * (p.remote_unit_mass + rho * length) * r_tip
+    x_b, _, _ = body_axes(p.sail_angle)
+    if s.aux:
+        # bow the aux interior nodes outwards by the sag of an elastic string
+        # under its own centrifugal load q: s^3 = 3 q c^4 / (64 EA)
+        ph, main, aux = nodes(q0, s, system.anchor_coeffs)
+        mid = 0.5 * (aux[:, :, :1] + aux[:, :, -1:])
+        out = _unit_cols(mid - p.spin_plane_offset * x_b[:, None, None])
+        frac = jnp.arange(1, s.aux_elements) / s.aux_elements
+        load = p.aux_linear_density * w**2 * r_tip
+        sag = (3.0 * load * p.aux_length**4 / (64.0 * system.ea_aux)) ** (1.0 / 3.0)
+        bow = sag * 4.0 * frac * (1.0 - frac)
+        inner = aux[:, :, 1:-1] + out * bow[None, None, :]
+        q0 = q0.at[:, 4 + s.count * s.main_elements :].set(inner.reshape(3, -1))
+
+    free0 = q0[:, 4:]
+    hub_pts = q0[:, :4]
+    def residual(free, _):
+        # hub CM at the origin on the spin axis: the spin-plane projection of
+        # every coordinate (u, v included) gives the centripetal geometry
+        q = jnp.concatenate([hub_pts, free], axis=1)
+        perp = q - x_b[:, None] * (x_b @ q)[None, :]
+        centrifugal = w**2 * mass_action(perp, _parts(system))
+        r = _tether_forces(q, system) + centrifugal
+        return r[:, 4:] / force_scale
+
+    solver = optx.LevenbergMarquardt(rtol=rtol, atol=atol)
+    sol = optx.root_find(residual, solver, free0, max_steps=max_steps, throw=False)
+    q = jnp.concatenate([hub_pts, sol.value], axis=1)
+    return State(q, rigid_velocity(q, initial_omega(system)))
+
+
+def _unit_cols(v):
+    return v / jnp.sqrt(jnp.sum(v * v, axis=0, keepdims=True))
+
+
+def _parts(system):
+    return (system.structure, system.params, system.d, system.anchor_coeffs, system.l0_main, system.l0_aux)
+
+
+def start(system, kind):
+    """Initial :class:`State` of the named kind ("unstretched" or "equilibrium")."""
+    if kind == "equilibrium":
+        return equilibrium(system)
+    return unstretched(system)
+

@@ -1,0 +1,258 @@
+"""What a run reports at each saved time (MODEL.md section 9).
+
+:func:`observe` maps one state to a dict of named arrays (SI units, body-frame
+quantities in the hub frame ``ObXbYbZb``); :data:`UNITS` and :data:`DIMS`
+describe them for the result file.
+"""
+
+import jax.numpy as jnp
+
+from . import environment, hub, tether
+from .constants import MU_SUN
+from .dynamics import _unit, evaluate, tidal_tensor
+from .system import _chain_mass_action, chain_node_masses
+
+DIMS = {
+    "sun_distance": (),
+    "sun_distance_increment": (),
+    "hub_omega_b": ("axis",),
+    "hub_omega_dot_b": ("axis",),
+    "hub_spin_rate": (),
+    "libration_angle": ("tether",),
+    "tension_main": ("tether",),
+    "tension_main_max": ("tether",),
+    "tension_aux": ("aux",),
+    "anchor_force_b": ("tether", "axis"),
+    "thrust_b": ("axis",),
+    "r_cm_b": ("axis",),
+    "r_ct_b": ("axis",),
+    "torque_thrust_b": ("axis",),
+    "torque_tension_b": ("axis",),
+    "spin_rate": (),
+    "nutation_angle": (),
+    "coning_angle": ("tether",),
+    "coning_angle_mean": (),
+    "sail_angle": (),
+    "energy": (),
+    "angular_momentum": ("axis_inertial",),
+    "linear_momentum": ("axis_inertial",),
+    "constraint_residual": ("residual",),
+    "control_torque": (),
+    "control_force": ("tether",),
+    "tether_length_main": ("tether",),
+    "tether_length_aux": ("aux",),
+    "slack_elements": (),
+}
+
+UNITS = {
+    "sun_distance": "m",
+    "sun_distance_increment": "m",
+    "hub_omega_b": "rad/s",
+    "hub_omega_dot_b": "rad/s^2",
+    "hub_spin_rate": "rad/s",
+    "libration_angle": "rad",
+    "tension_main": "N",
+    "tension_main_max": "N",
+    "tension_aux": "N",
+    "anchor_force_b": "N",
+    "thrust_b": "N",
+    "r_cm_b": "m",
+    "r_ct_b": "m",
+    "torque_thrust_b": "N m",
+    "torque_tension_b": "N m",
+    "spin_rate": "rad/s",
+    "nutation_angle": "rad",
+    "coning_angle": "rad",
+    "coning_angle_mean": "rad",
+    "sail_angle": "rad",
+    "energy": "J",
+    "angular_momentum": "kg m^2/s",
+    "linear_momentum": "kg m/s",
+    "constraint_residual": "1",
+    "control_torque": "N m",
+    "control_force": "N",
+    "tether_length_main": "m",
+    "tether_length_aux": "m",
+    "slack_elements": "1",
+}
+
+DESCRIPTIONS = {
+    "sun_distance": "|R| from the Sun to the hub CM",
+    "sun_distance_increment": "|R(t)| - |R(0)|, computed without cancellation",
+    "hub_omega_b": "hub angular velocity, body frame",
+    "hub_omega_dot_b": "hub angular acceleration, body frame",
+    "hub_spin_rate": "hub spin rate w_c about Xb",
+    "libration_angle": "in-plane angle (YbZb) from anchor radius r_i to root tension T_i",
+    "tension_main": "tension of each main tether's root element",
+    "tension_main_max": "largest element tension along each main tether",
+    "tension_aux": "largest element tension along each auxiliary tether",
+    "anchor_force_b": "force of each main tether on the hub at its anchor (Lagrange multiplier), body frame",
+    "thrust_b": "resultant solar-wind thrust, body frame",
+    "r_cm_b": "CM of tethers and remote units relative to the hub CM (34), body frame",
+    "r_ct_b": "centre of thrust: point of the thrust's central axis closest to Ob, body frame",
+    "torque_thrust_b": "(r_ct - r_cm) x F (36), body frame",
+    "torque_tension_b": "sum_i r_i x T_i (37), body frame",
+    "spin_rate": "E-sail spin rate w_t of the remote units about n",
+    "nutation_angle": "angle from hub Xb to the spin-plane normal n",
+    "coning_angle": "angle between each anchor-to-RU chord and the plane normal to n (+ away from the Sun)",
+    "coning_angle_mean": "mean coning angle over main tethers",
+    "sail_angle": "angle between n and the sun line",
+    "energy": "total mechanical energy less the reference orbit's constant (conserved without thrust/control)",
+    "angular_momentum": "angular momentum about the system CM, inertial frame",
+    "linear_momentum": "linear momentum relative to the reference orbit, inertial frame",
+    "constraint_residual": "max |Phi| and max |Phi_q q'| of the hub constraints",
+    "control_torque": "hub control torque about Xb",
+    "control_force": "remote-unit control force along the spin direction n x b_i",
+    "tether_length_main": "deployed (unstretched) main-tether length",
+    "tether_length_aux": "unstretched auxiliary-tether length",
+    "slack_elements": "number of main-tether elements with zero tension",
+}
+
+
+def _chain_potential(chain, l0, rho, tidal):
+    """Tidal potential (J) of a chain, ``-1/2 sum_ab M_ab x_a . G x_b`` (consistent with the force)."""
+    gx = jnp.einsum("ij,jte->ite", tidal, chain)
+    return -0.5 * jnp.sum(chain * _chain_mass_action(gx, l0, rho, False))
+
+
+def _relative_potential_many(ref, x):
+    """``phi(ref + x) - phi(ref)`` for x (3, ...)."""
+    r = jnp.sqrt(ref @ ref)
+    y = ref.reshape((3,) + (1,) * (x.ndim - 1)) + x
+    rho = jnp.sqrt(jnp.sum(y * y, axis=0))
+    dot = jnp.tensordot(ref, x, axes=(0, 0))
+    rho_minus_r = (2.0 * dot + jnp.sum(x * x, axis=0)) / (r + rho)
+    return MU_SUN * rho_minus_r / (r * rho)
+
+
+def energy(ev, state, system):
+    """Total mechanical energy (J) less the reference orbit's constant part."""
+    s, p = system.structure, system.params
+    q, qd = state
+    kinetic = 0.5 * jnp.sum(qd * (qd @ system.mass))
+    momentum = qd @ system.first_moments
+    sw = system.smooth_width
+    strain = jnp.sum(
+        tether.strain_energy(ev.main[:, :, :-1], ev.main[:, :, 1:], system.l0_main, system.ea_main, sw)
+    )
+    if s.aux:
+        strain = strain + jnp.sum(
+            tether.strain_energy(ev.aux[:, :, :-1], ev.aux[:, :, 1:], system.l0_aux, system.ea_aux, sw)
+        )
+    ref = ev.ref_pos
+    tidal = tidal_tensor(ref, MU_SUN)
+    grav = _chain_potential(ev.main, system.l0_main, p.main_linear_density, tidal)
+    grav = grav + p.remote_unit_mass * jnp.sum(_relative_potential_many(ref, ev.main[:, :, -1]))
+    if s.aux:
+        grav = grav + _chain_potential(ev.aux, system.l0_aux, p.aux_linear_density, tidal)
+    grav = grav + p.hub_mass * environment.relative_potential(ref, q[:, 0], MU_SUN)
+    a = hub.frame(ev.hub, system.d)
+    grav = grav + hub.gravity_gradient_potential(ref + q[:, 0], a, system.inertia_b, MU_SUN)
+    return kinetic + ev.ref_vel @ momentum + strain + p.gravity * grav
+
+
+def angular_momentum(state, system):
+    """Angular momentum (3,) about the system CM: ``sum_ab M_ab q_a x q'_b - m x_cm x v_cm``."""
+    q, qd = state
+    h = jnp.sum(jnp.cross(q, qd @ system.mass, axis=0), axis=1)
+    mtot = jnp.sum(system.first_moments * _point_mask(system))
+    x_cm = q @ system.first_moments / mtot
+    v_cm = qd @ system.first_moments / mtot
+    return h - mtot * jnp.cross(x_cm, v_cm)
+
+
+def _point_mask(system):
+    """1 for position-like coordinates, 0 for the hub directions ``u``, ``v``."""
+    return jnp.ones(system.structure.n_points).at[2:4].set(0.0)
+
+
+def sail_masses(system):
+    """Lumped masses of main (m, Ne+1) and aux (m_aux, Na+1) nodes (kg), RUs included."""
+    p = system.params
+    m_main = chain_node_masses(system.l0_main, p.main_linear_density).at[:, -1].add(p.remote_unit_mass)
+    m_aux = chain_node_masses(system.l0_aux, p.aux_linear_density)
+    return m_main, m_aux
+
+
+def observe(t, state, system):
+    """All observables at time ``t`` (s) for ``state``: a dict of arrays (see :data:`DIMS`)."""
+    s, p = system.structure, system.params
+    ev = evaluate(t, state, system)
+    q, qd = state
+    a = hub.frame(ev.hub, system.d)
+    cm = ev.hub[:, 0]
+    ref0 = jnp.stack([p.sun_distance, 0.0, 0.0])
+    pos = ev.ref_pos + cm
+    dist = jnp.sqrt(pos @ pos)
+    ref_sq = (ev.ref_pos - ref0) @ (ev.ref_pos + ref0)
+    increment = (ref_sq + 2.0 * (ev.ref_pos @ cm) + cm @ cm) / (dist + p.sun_distance)
+
+    omega = hub.angular_velocity(ev.hub, ev.hub_rate, system.d)
+    omega_dot = hub.angular_acceleration(ev.hub, ev.accel[:, :4], system.d)
+
+    anchors = ev.main[:, :, 0] - cm[:, None]
+    r_b = a.T @ anchors
+    t_b = a.T @ ev.anchor_force
+    cross = r_b[1] * t_b[2] - r_b[2] * t_b[1]
+    dot = r_b[1] * t_b[1] + r_b[2] * t_b[2]
+    libration = jnp.arctan(cross / jnp.where(dot == 0, 1.0, dot)) * (dot != 0)
+
+    m_main, m_aux = sail_masses(system)
+    rel_main = ev.main - cm[:, None, None]
+    first = jnp.sum(rel_main * m_main[None], axis=(1, 2))
+    mass = jnp.sum(m_main)
+    if s.aux:
+        rel_aux = ev.aux - cm[:, None, None]
+        first = first + jnp.sum(rel_aux * m_aux[None], axis=(1, 2))
+        mass = mass + jnp.sum(m_aux)
+    r_cm_b = a.T @ (first / mass)
+
+    force = jnp.sum(ev.thrust_nodes, axis=(1, 2))
+    moment = jnp.sum(jnp.cross(rel_main, ev.thrust_nodes, axis=0), axis=(1, 2))
+    f2 = force @ force
+    r_ct = jnp.where(f2 > 0, jnp.cross(force, moment) / jnp.where(f2 > 0, f2, 1.0), 0.0)
+    force_b, r_ct_b = a.T @ force, a.T @ r_ct
+
+    n = ev.spin_normal
+    chord = ev.main[:, :, -1] - ev.main[:, :, 0]
+    coning = jnp.arcsin(jnp.clip((n @ chord) / jnp.sqrt(jnp.sum(chord * chord, axis=0)), -1.0, 1.0))
+    sun_dir = _unit(pos)
+    ph, phd = ev.hub, ev.hub_rate
+    ru = ev.main[:, :, -1] - cm[:, None]
+    spin_dir = _unit(jnp.cross(n[:, None], ru, axis=0))
+    return {
+        "sun_distance": dist,
+        "sun_distance_increment": increment,
+        "hub_omega_b": a.T @ omega,
+        "hub_omega_dot_b": a.T @ omega_dot,
+        "hub_spin_rate": omega @ a[:, 0],
+        "libration_angle": libration,
+        "tension_main": ev.tension_main[:, 0],
+        "tension_main_max": jnp.max(ev.tension_main, axis=1),
+        "tension_aux": jnp.max(ev.tension_aux, axis=1, initial=0.0),
+        "anchor_force_b": t_b.T,
+        "thrust_b": force_b,
+        "r_cm_b": r_cm_b,
+        "r_ct_b": r_ct_b,
+        "torque_thrust_b": jnp.cross(r_ct_b - r_cm_b, force_b),
+        "torque_tension_b": jnp.sum(jnp.cross(r_b, t_b, axis=0), axis=1),
+        "spin_rate": ev.sail_spin_rate,
+        "nutation_angle": jnp.arccos(jnp.clip(a[:, 0] @ n, -1.0, 1.0)),
+        "coning_angle": coning,
+        "coning_angle_mean": jnp.mean(coning),
+        "sail_angle": jnp.arccos(jnp.clip(n @ sun_dir, -1.0, 1.0)),
+        "energy": energy(ev, state, system),
+        "angular_momentum": angular_momentum(state, system),
+        "linear_momentum": qd @ system.first_moments,
+        "constraint_residual": jnp.stack(
+            [
+                jnp.max(jnp.abs(hub.constraints(ph, system.d))),
+                jnp.max(jnp.abs(hub.constraint_rate(ph, phd))),
+            ]
+        ),
+        "control_torque": ev.control_torque @ a[:, 0],
+        "control_force": jnp.sum(ev.control_force * spin_dir, axis=0),
+        "tether_length_main": jnp.sum(system.l0_main, axis=1),
+        "tether_length_aux": jnp.sum(system.l0_aux, axis=1),
+        "slack_elements": jnp.sum(ev.tension_main <= 0.0).astype(jnp.float64),
+    }

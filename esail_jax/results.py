@@ -1,0 +1,80 @@
+"""Results as an ``xarray.Dataset``: building, atomic NetCDF writing, a text summary.
+
+Dimensions: ``time`` (s), ``tether`` (main tethers), ``aux`` (aux tethers),
+``axis`` (x, y, z of the body frame), ``axis_inertial`` (heliocentric x, y,
+z), ``residual`` (position, velocity). Every variable carries ``units`` and
+``long_name``; the file's attributes hold the resolved config as TOML.
+"""
+
+import os
+import tempfile
+from importlib import metadata
+
+import numpy as np
+import xarray as xr
+
+from .observables import DESCRIPTIONS, DIMS, UNITS
+
+
+def _version():
+    try:
+        return metadata.version("esail_jax")
+    except metadata.PackageNotFoundError:
+        return "unknown"
+
+
+def to_dataset(ts, obs, structure, cfg, info):
+    """Package saved observables (dict name -> (time, ...)) into a Dataset."""
+    coords = {
+        "time": ("time", np.asarray(ts, float), {"units": "s", "long_name": "time since start"}),
+        "tether": ("tether", np.arange(structure.count), {"units": "1", "long_name": "main tether index"}),
+        "aux": ("aux", np.arange(structure.aux_count), {"units": "1", "long_name": "auxiliary tether index (RU i to RU i+1)"}),
+        "axis": ("axis", ["x", "y", "z"], {"long_name": "body axis (Xb, Yb, Zb)"}),
+        "axis_inertial": ("axis_inertial", ["x", "y", "z"], {"long_name": "heliocentric ecliptic axis"}),
+        "residual": ("residual", ["position", "velocity"], {"long_name": "constraint level"}),
+    }
+    data = {
+        name: (("time",) + DIMS[name], np.asarray(value), {"units": UNITS[name], "long_name": DESCRIPTIONS[name]})
+        for name, value in obs.items()
+    }
+    attrs = {"config": cfg.to_toml(), "esail_jax_version": _version(), "title": "esail_jax run"}
+    attrs.update(info)
+    return xr.Dataset(data, coords=coords, attrs=attrs)
+
+
+def write_dataset(ds, path):
+    """Write ``ds`` as NetCDF-4 at ``path`` atomically (temporary file, then rename)."""
+    path = os.fspath(path)
+    directory = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(prefix=".esail-", suffix=".nc.tmp", dir=directory)
+    os.close(fd)
+    try:
+        ds.to_netcdf(tmp, engine="h5netcdf")
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+        raise
+
+
+def summary(ds):
+    """A short human-readable summary of a run (str)."""
+    t = ds["time"].values
+    lines = [
+        f"status: {ds.attrs.get('status')} ({ds.attrs.get('message')})",
+        f"simulated: {t[-1] if t.size else 0.0:.6g} s in {ds.attrs.get('wall_time', float('nan')):.3g} s wall, "
+        f"{ds.attrs.get('num_steps')} steps ({ds.attrs.get('num_rejected_steps')} rejected)",
+    ]
+    if t.size:
+        last = ds.isel(time=-1)
+        lines += [
+            f"sun distance increment: {float(last.sun_distance_increment):.6g} m",
+            f"spin rate: {float(last.spin_rate):.6g} rad/s (hub {float(last.hub_spin_rate):.6g} rad/s)",
+            f"thrust (body): {np.array2string(last.thrust_b.values, precision=4)} N",
+            f"nutation: {np.degrees(float(last.nutation_angle)):.4g} deg, "
+            f"mean coning: {np.degrees(float(last.coning_angle_mean)):.4g} deg",
+            f"root tension: {float(ds.tension_main.isel(time=-1).mean()):.4g} N mean, "
+            f"min over run {float(ds.tension_main.min()):.4g} N",
+            f"max constraint residual: {float(ds.constraint_residual.max()):.3g}",
+        ]
+    return "\n".join(lines)

@@ -1,0 +1,120 @@
+"""Nodal-position finite elements of a tether (MODEL.md section 3).
+
+Every function here is the kernel of ONE two-node rod element: node
+positions ``xa, xb`` (3,) m, velocities ``va, vb`` (3,) m/s, unstretched
+length ``l0`` m, axial stiffness ``ea = E A`` N, linear density ``rho``
+kg/m. They are written with the xyz axis first and reduce only over it, so
+the same code is lifted over (tethers, elements) by broadcasting arrays
+shaped (3, t, e) -- the vectorisation ``jax.vmap`` would produce, without
+its batched dot products, which are slow on XLA:CPU.
+"""
+
+import jax.numpy as jnp
+
+# Two-point Gauss-Legendre rule on s in [0, 1] (exact for cubics).
+GAUSS_S = jnp.array([0.5 - 0.5 / 3**0.5, 0.5 + 0.5 / 3**0.5])
+GAUSS_W = jnp.array([0.5, 0.5])
+
+
+def _dot(a, b):
+    """Dot product over the leading (xyz) axis."""
+    return jnp.sum(a * b, axis=0)
+
+
+def mass_matrix(rho, l0, lumped):
+    """Scalar element mass matrix (2, 2) kg; the full one is ``kron(M, I3)``.
+
+    Consistent ``rho l0 / 6 [[2, 1], [1, 2]]`` unless ``lumped`` (a Python
+    bool), then ``rho l0 / 2 I``.
+    """
+    if lumped:
+        return rho * l0 / 2.0 * jnp.eye(2)
+    return rho * l0 / 6.0 * jnp.array([[2.0, 1.0], [1.0, 2.0]])
+
+
+def strain(xa, xb, l0):
+    """Green-Lagrange strain ``(|xb - xa|^2 - l0^2) / (2 l0^2)`` (dimensionless)."""
+    d = xb - xa
+    return (_dot(d, d) - l0**2) / (2.0 * l0**2)
+
+
+def strain_rate(xa, xb, va, vb, l0):
+    """Time derivative of :func:`strain` (1/s)."""
+    return _dot(xb - xa, vb - va) / l0**2
+
+
+def tension_only(eps, smooth_width):
+    """Strain carried in tension (dimensionless): ``max(eps, 0)``, or a smooth ramp.
+
+    ``smooth_width`` is ``None`` (hard switch, the default for forward runs) or
+    a strain scale ``w``; the smooth ramp ``(eps + sqrt(eps^2 + w^2)) / 2`` is
+    infinitely differentiable for gradients, has the exact potential
+    :func:`strain_energy`, and differs from the hard switch by at most ``w / 2``.
+    """
+    if smooth_width is None:
+        return jnp.maximum(eps, 0.0)
+    return 0.5 * (eps + jnp.sqrt(eps**2 + smooth_width**2))
+
+
+def _ramp_integral(eps, w):
+    """Antiderivative of the smooth ramp in strain."""
+    root = jnp.sqrt(eps**2 + w**2)
+    return 0.25 * (eps**2 + eps * root + w**2 * jnp.arcsinh(eps / w))
+
+
+def axial_force(xa, xb, va, vb, l0, ea, damping, smooth_width=None):
+    """Second Piola-Kirchhoff axial force ``N = EA (eps_+ + damping deps/dt)`` (N).
+
+    Damping (Kelvin-Voigt, ``damping`` in s) acts only while the element is taut.
+    """
+    eps = strain(xa, xb, l0)
+    eff = tension_only(eps, smooth_width)
+    if smooth_width is None:
+        taut = jnp.where(eps > 0.0, 1.0, 0.0)
+    else:
+        taut = 0.5 * (1.0 + eps / jnp.sqrt(eps**2 + smooth_width**2))
+    return ea * (eff + damping * taut * strain_rate(xa, xb, va, vb, l0))
+
+
+def internal_forces(xa, xb, va, vb, l0, ea, damping, smooth_width=None):
+    """Elastic (and damping) forces on the two nodes, ``(fa, fb)`` each (3,) N.
+
+    ``fb = -N (xb - xa) / l0 = -dU/dxb`` for the strain energy
+    ``U = 1/2 EA l0 eps_+^2``; ``fa = -fb``.
+    """
+    n = axial_force(xa, xb, va, vb, l0, ea, damping, smooth_width)
+    fb = -n * (xb - xa) / l0
+    return -fb, fb
+
+
+def strain_energy(xa, xb, l0, ea, smooth_width=None):
+    """Strain energy (J): ``1/2 EA l0 eps_+^2``, or the smooth ramp's potential.
+
+    The smooth potential is zero at the smallest possible Green strain, -1/2.
+    """
+    eps = strain(xa, xb, l0)
+    if smooth_width is None:
+        return 0.5 * ea * l0 * jnp.maximum(eps, 0.0) ** 2
+    return ea * l0 * (_ramp_integral(eps, smooth_width) - _ramp_integral(-0.5, smooth_width))
+
+
+def tension(xa, xb, va, vb, l0, ea, damping, smooth_width=None):
+    """Tension magnitude (N): the true force ``N |xb - xa| / l0`` carried by the element."""
+    n = axial_force(xa, xb, va, vb, l0, ea, damping, smooth_width)
+    d = xb - xa
+    return n * jnp.sqrt(_dot(d, d)) / l0
+
+
+def gauss_points(xa, xb):
+    """The 2 Gauss points (3, ..., 2) on straight elements ``xa -> xb`` (3, ...)."""
+    return xa[..., None] + (xb - xa)[..., None] * GAUSS_S
+
+
+def distributed_load(load, length):
+    """Consistent nodal loads ``(fa, fb)`` (3, ...) N of a load per unit length.
+
+    ``load`` (3, ..., 2) N/m is the load at the :func:`gauss_points`;
+    ``length`` (...) m is the length it acts over (linear shape functions).
+    """
+    f = load * GAUSS_W * length[..., None]
+    return jnp.sum(f * (1.0 - GAUSS_S), axis=-1), jnp.sum(f * GAUSS_S, axis=-1)

@@ -1,0 +1,5 @@
+"""Shared pytest setup: the model is float64 everywhere (MODEL.md)."""
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
