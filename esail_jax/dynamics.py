@@ -217,3 +217,24 @@ def evaluate(t, state, system):
 def vector_field(t, state, system):
     """diffrax vector field: ``d/dt (q, q') = (q', q'')``."""
     return State(state.qd, evaluate(t, state, system).accel)
+
+
+def project(state, system):
+    """Project a state back onto the hub constraints (mass-weighted, one Newton step each).
+
+    ``dq = -M^-1 J^T S^-1 Phi`` then ``dq' = -M^-1 J^T S^-1 J q'`` with the
+    Schur complement ``S = J M^-1 J^T``: this removes the integrator's drift
+    (quadratically: 1e-7 -> 1e-14), so the residual stays at round-off.
+    """
+    q, qd = state
+    minv_hh = system.mass_inv_hub[:, :4]
+
+    def correction(p, residual):
+        jac = hub.constraint_jacobian(p)
+        schur = jnp.einsum("kai,ab,lbi->kl", jac, minv_hh, jac)
+        lam = jnp.linalg.solve(schur, residual)
+        return jnp.einsum("kai,k->ia", jac, lam) @ system.mass_inv_hub
+
+    q = q - correction(q[:, :4], hub.constraints(q[:, :4], system.d))
+    qd = qd - correction(q[:, :4], hub.constraint_rate(q[:, :4], qd[:, :4]))
+    return State(q, qd)

@@ -18,7 +18,7 @@ import numpy as np
 
 from . import config as config_mod
 from . import initial
-from .dynamics import State, vector_field
+from .dynamics import State, project, vector_field
 from .observables import observe
 from .system import Params, Structure, assemble
 
@@ -36,6 +36,25 @@ SOLVERS = {
 }
 
 STATUS_OK = "ok"
+
+
+def projected(solver_cls):
+    """``solver_cls`` whose every step ends with :func:`esail_jax.dynamics.project`.
+
+    diffrax has no DAE solver; projecting after each step keeps the hub
+    constraints at round-off (the in-field Baumgarte term only bounds drift).
+    """
+
+    def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
+        y1, y_error, dense_info, solver_state, result = solver_cls.step(
+            self, terms, t0, t1, y0, args, solver_state, made_jump
+        )
+        return project(y1, args), y_error, dense_info, solver_state, result
+
+    return type(f"Projected{solver_cls.__name__}", (solver_cls,), {"step": step})
+
+
+PROJECTED = {name: projected(cls) for name, cls in SOLVERS.items()}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -152,7 +171,7 @@ def solve(structure, params, options, controls, ts, y0=None):
     system = assemble(structure, params)
     if y0 is None:
         y0 = initial.start(system, options.initial_state)
-    solver = SOLVERS[options.method]()
+    solver = PROJECTED[options.method]()
     if options.adaptive:
         jumps = jnp.stack([params.control_start, jnp.where(jnp.isfinite(params.control_stop), params.control_stop, 0.0)])
         controller = diffrax.PIDController(

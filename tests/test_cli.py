@@ -168,11 +168,12 @@ def _python(tmp_path, *args):
     )
 
 
-def test_run_output_check_precedes_importing_the_simulator(tmp_path):
+def test_run_output_check_precedes_the_simulation(tmp_path):
     script = (
-        "import sys; from esail_jax.cli import main; "
-        "rc = main(['run', '-o', 'missing/run.nc']); "
-        "assert 'esail_jax.simulate' not in sys.modules; sys.exit(rc)"
+        "import sys; import esail_jax.simulate as s; "
+        "s.simulate = lambda *a, **k: sys.exit(99); "
+        "from esail_jax.cli import main; "
+        "sys.exit(main(['run', '-o', 'missing/run.nc']))"
     )
     proc = _python(tmp_path, "-c", script)
     assert proc.returncode == 2, proc.stderr

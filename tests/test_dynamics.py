@@ -1,0 +1,212 @@
+"""Integrated-model validation (MODEL.md section 10, items 1, 2, 6).
+
+All runs share two small structures (4 main tethers, 4 elements, with and
+without the aux ring) and the same number of saved times, so each structure
+compiles once for the whole module and new parameter values reuse it.
+"""
+
+import math
+
+import diffrax
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import esail_jax as es
+from esail_jax import environment, initial
+from esail_jax.constants import AU, MU_SUN
+from esail_jax.dynamics import State
+from esail_jax.observables import observe
+from esail_jax.simulate import model_from_config, solve
+from esail_jax.system import assemble
+
+N_SAVES = 41  # every test uses this many saved times: one compile per structure
+
+
+def small_config(**overrides):
+    """4 tethers x 4 elements of 1 km, 2-element aux ring, no progress bar."""
+    base = {
+        "main_tether.count": 4,
+        "main_tether.length": 1000.0,
+        "main_tether.elements": 4,
+        "aux_tether.elements": 2,
+        "output.progress": False,
+        "solver.rtol": 1e-7,
+        "solver.atol": 1e-7,
+    }
+    base.update(overrides)
+    return es.default_config().replace(**base)
+
+
+def run(cfg, duration, y0=None):
+    """Solve ``cfg`` for ``duration`` s with N_SAVES saves; returns (obs dict of numpy, final, result)."""
+    cfg = cfg.replace(**{"output.duration": duration, "output.save_interval": duration / (N_SAVES - 1)})
+    structure, params, options, controls, ts = model_from_config(cfg)
+    assert ts.shape == (N_SAVES,)
+    obs, final, t_end, result, stats = solve(structure, params, options, controls, jnp.asarray(ts), y0)
+    assert result == diffrax.RESULTS.successful
+    return jax.tree.map(np.asarray, obs), final, structure, params
+
+
+# ---------------------------------------------------------------- precision
+
+
+def test_hub_without_tethers_follows_kepler_orbit_to_a_millimetre():
+    """The reference-relative gravity keeps metre-level precision at 1 au.
+
+    A point mass on a circular orbit 1 km outside the reference, integrated
+    in the relative form for 15 h, must match the exact circular Kepler
+    solution to 1 mm (MODEL.md section 5). Absolute heliocentric float64
+    positions have a spacing of 3e-5 m, so 1 mm leaves room for round-off of
+    ~10^4 steps, but not for the cancellation a naive difference would give.
+    """
+    r0, dr = AU, 1000.0
+    w0, w1 = math.sqrt(MU_SUN / r0**3), math.sqrt(MU_SUN / (r0 + dr) ** 3)
+    v0, v1 = math.sqrt(MU_SUN / r0), math.sqrt(MU_SUN / (r0 + dr))
+
+    def field(t, y, args):
+        x, v = y
+        ref, _ = environment.reference_orbit(t, r0, MU_SUN, 1.0)
+        return v, environment.relative_gravity(ref, x, MU_SUN)
+
+    y0 = (jnp.array([dr, 0.0, 0.0]), jnp.array([0.0, v1 - v0, 0.0]))
+    t1 = 15 * 3600.0
+    sol = diffrax.diffeqsolve(
+        diffrax.ODETerm(field), diffrax.Dopri8(), 0.0, t1, 60.0, y0,
+        stepsize_controller=diffrax.PIDController(rtol=1e-12, atol=1e-9),
+        saveat=diffrax.SaveAt(t1=True), max_steps=100_000,
+    )
+    x = np.asarray(sol.ys[0][0])
+    # exact: (r0+dr)[cos w1 t, sin w1 t] - r0 [cos w0 t, sin w0 t], written without cancellation
+    a, b = w1 * t1, w0 * t1
+    exact = np.array([
+        dr * math.cos(a) + r0 * (math.cos(a) - math.cos(b)),
+        dr * math.sin(a) + r0 * (math.sin(a) - math.sin(b)),
+        0.0,
+    ])
+    assert np.linalg.norm(x - exact) < 1e-3
+
+
+# ------------------------------------------------------------- section 3.1
+
+
+@pytest.fixture(scope="module")
+def no_thrust_run():
+    cfg = small_config(**{"environment.thrust": False})
+    return run(cfg, 100.0)
+
+
+def test_no_thrust_type_ii_stays_steady(no_thrust_run):
+    """Paper section 3.1 / MODEL 10.1: no thrust, Type II, alpha = 0.
+
+    The start is symmetric, so out-of-plane motion arises only from round-off
+    and the (1e-13 m/s^2) gravity gradient: the transverse hub rate is the
+    orbital rate Omega0 = 1.99e-7 rad/s seen from the spinning body, to
+    1e-9 rad/s (0.25 ppm of the 0.004 rad/s spin), coning below 1e-6 rad, the
+    sail CM and CT at the hub CM to 1 mm, the Sun distance on the Kepler
+    orbit to 1 mm, and the mean spin rate within 1% of the initial one
+    (the start-up transient moves mass outward by the elastic stretch).
+    """
+    obs, *_ = no_thrust_run
+    transverse = np.linalg.norm(obs["hub_omega_b"][:, 1:], axis=1)
+    assert np.abs(transverse - math.sqrt(MU_SUN / AU**3)).max() < 1e-9
+    assert np.abs(obs["coning_angle"]).max() < 1e-6
+    assert np.abs(obs["r_cm_b"]).max() < 1e-3
+    assert np.abs(obs["r_ct_b"]).max() == 0.0  # no thrust: CT defined as Ob
+    assert np.abs(obs["sun_distance_increment"]).max() < 1e-3
+    assert abs(obs["spin_rate"].mean() / 0.004 - 1.0) < 0.01
+    assert np.abs(obs["thrust_b"]).max() == 0.0
+
+
+def test_constraints_hold_to_the_papers_tolerance(no_thrust_run):
+    """MODEL 10.2: |Phi| and |Phi_q q'| stay below 1e-10 over the run."""
+    obs, *_ = no_thrust_run
+    assert obs["constraint_residual"].max() <= 1e-10
+
+
+def test_energy_and_angular_momentum_are_conserved(no_thrust_run):
+    """MODEL 10.2: no thrust, no control: energy and angular momentum conserved.
+
+    With rtol = atol = 1e-7 the drift bound is 1e-5 of the system's spin
+    kinetic energy (~52 J here) and 1e-7 relative for the angular momentum
+    about the CM (1e-7 relative; the gravity-gradient torque, ~1e-13 N m, is far below).
+    Gravity is on: the tidal potential is consistent with the tidal force.
+    """
+    obs, *_ = no_thrust_run
+    e = obs["energy"]
+    kinetic_scale = 0.5 * 4 * 1.5 * (0.004 * 1001.0) ** 2
+    assert np.abs(e - e[0]).max() < 1e-5 * kinetic_scale
+    h = obs["angular_momentum"]
+    assert np.abs(h - h[0]).max() < 1e-7 * np.linalg.norm(h[0])
+
+
+def test_thrust_per_unit_length_matches_model():
+    """MODEL 5: Table 1 at 1 au gives ~3.09e-7 N/m; 4 tethers x 1 km face-on -> 4 x 0.309 mN."""
+    cfg = small_config()
+    structure, params, *_ = model_from_config(cfg)
+    system = assemble(structure, params)
+    obs = observe(0.0, initial.unstretched(system), system)
+    thrust = np.asarray(obs["thrust_b"])
+    assert thrust[0] == pytest.approx(4 * 1000.0 * 3.09e-7, rel=5e-3)
+    assert np.abs(thrust[1:]).max() < 1e-12 * thrust[0]
+
+
+# ---------------------------------------------------- analytic limits, 10.6
+
+
+def _spinning_tether_config(**overrides):
+    base = {
+        "aux_tether.enabled": False,
+        "environment.thrust": False,
+        "environment.gravity": False,
+        "initial.state": "equilibrium",
+    }
+    base.update(overrides)
+    return small_config(**base)
+
+
+def test_steady_root_tension_of_a_spinning_tether_with_tip_mass():
+    """MODEL 10.6: root tension w^2 [m_ru (r+L) + rho ((r+L)^2 - r^2)/2].
+
+    From the spinning equilibrium the tension stays steady: every saved root
+    tension within 1e-3 relative of the continuum value (the discretisation
+    error of 4 elements is ~ the half root element's share, 1e-5, and the
+    elastic stretch adds eps ~ 1e-4).
+    """
+    cfg = _spinning_tether_config()
+    obs, *_ = run(cfg, 100.0)
+    w, r, L, rho, m = 0.004, 1.0, 1000.0, 1.155e-5, 1.5
+    expected = w**2 * (m * (r + L) + 0.5 * rho * ((r + L) ** 2 - r**2))
+    np.testing.assert_allclose(obs["tension_main"], expected, rtol=1e-3)
+
+
+def test_in_plane_libration_frequency():
+    """MODEL 10.6: small in-plane libration at w sqrt(r/L) for a tether on a hub of radius r.
+
+    A heavy hub (1e6 kg: inertia 5e5 kg m^2 vs 726 kg m^2 of the sail) spins
+    at 0.1 rad/s with 10 m tethers; the remote units get a small tangential
+    kick and the libration angle's zero crossings give the period. The
+    rigid-pendulum formula holds to O(r/L, m_tether/m_ru, J_sail/J_hub);
+    we allow 3%.
+    """
+    cfg = _spinning_tether_config(**{
+        "hub.mass": 1e6, "hub.spin_rate": 0.1, "main_tether.length": 10.0,
+    })
+    structure, params, options, controls, ts = model_from_config(cfg)
+    system = assemble(structure, params)
+    y0 = initial.equilibrium(system)
+    kick = jnp.zeros_like(y0.qd)
+    n = structure.main_elements
+    for i in range(structure.count):  # tangential velocity 1 mm/s on each tip
+        th = 2 * math.pi * i / structure.count
+        tangential = jnp.array([0.0, -math.sin(th), math.cos(th)])
+        kick = kick.at[:, 4 + i * n + n - 1].set(1e-3 * tangential)
+    period = 2 * math.pi / (0.1 * math.sqrt(1.0 / 10.0))
+    obs, *_ = run(cfg.replace(**{"output.duration": 3 * period}), 3 * period, State(y0.q, y0.qd + kick))
+    theta = obs["libration_angle"][:, 0]
+    t = np.linspace(0.0, 3 * period, N_SAVES)
+    i = np.nonzero(np.diff(np.sign(theta)) != 0)[0]
+    crossings = t[i] - theta[i] * (t[i + 1] - t[i]) / (theta[i + 1] - theta[i])  # linear interpolation
+    measured = 2 * np.mean(np.diff(crossings))
+    assert measured == pytest.approx(period, rel=0.03)
