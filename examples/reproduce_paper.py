@@ -149,7 +149,7 @@ def findings(results):
 def format_table(rows, header):
     cols = ("quantity", "run", "value", "units", "paper / check")
     widths = [max(len(c), *(len(str(row[i])) for row in rows)) if rows else len(c) for i, c in enumerate(cols)]
-    line = "  ".join(c.ljust(w) for c, w in zip(cols, widths))
+    line = "  ".join(c.ljust(w) for c, w in zip(cols, widths)).rstrip()
     out = [header, "", line, "-" * len(line)]
     out += ["  ".join(str(v).ljust(w) for v, w in zip(row, widths)).rstrip() for row in rows]
     return "\n".join(out) + "\n"
@@ -187,8 +187,11 @@ def main(argv=None):
         if status != "ok":
             print(f"[{name}] WARNING: run did not complete; figures show the part computed", flush=True)
         path = args.out / f"{name}.nc"
-        es.write_dataset(ds, path)
-        print(f"[{name}] wrote {path}", flush=True)
+        try:
+            es.write_dataset(ds, path)
+            print(f"[{name}] wrote {path}", flush=True)
+        except ImportError as err:  # h5netcdf without its h5py backend
+            print(f"[{name}] WARNING: could not write {path}: {err}", flush=True)
         if ds.sizes.get("time", 0) > 0:
             results[name] = ds
 

@@ -188,14 +188,18 @@ def test_in_plane_libration_frequency():
     at 0.1 rad/s with 10 m tethers; the remote units get a small tangential
     kick and the libration angle's zero crossings give the period. The
     rigid-pendulum formula holds to O(r/L, m_tether/m_ru, J_sail/J_hub);
-    we allow 3%.
+    we allow 3%. The tether is made softer (EA = 30 N, strain 0.5%) and
+    heavier (1e-3 kg/m, 0.7% of the RU mass) than Table 1 so that the
+    element modes (~100 rad/s) do not dictate a millisecond step.
     """
     cfg = _spinning_tether_config(**{
         "hub.mass": 1e6, "hub.spin_rate": 0.1, "main_tether.length": 10.0,
+        "main_tether.youngs_modulus": 30.0 / (math.pi * 3.69e-5**2),
+        "main_tether.linear_density": 1e-3,
     })
     structure, params, options, controls, ts = model_from_config(cfg)
     system = assemble(structure, params)
-    y0 = initial.equilibrium(system)
+    y0 = jax.jit(initial.equilibrium)(system)
     kick = jnp.zeros_like(y0.qd)
     n = structure.main_elements
     for i in range(structure.count):  # tangential velocity 1 mm/s on each tip
@@ -210,3 +214,47 @@ def test_in_plane_libration_frequency():
     crossings = t[i] - theta[i] * (t[i + 1] - t[i]) / (theta[i + 1] - theta[i])  # linear interpolation
     measured = 2 * np.mean(np.diff(crossings))
     assert measured == pytest.approx(period, rel=0.03)
+
+
+# ------------------------------------------------------------ command line
+
+
+def _write_config(path, cfg):
+    path.write_text(cfg.to_toml())
+    return str(path)
+
+
+def test_cli_run_writes_a_complete_netcdf(tmp_path, capsys):
+    """``esail run`` writes every observable with units and the resolved config; exit 0."""
+    import xarray as xr
+
+    from esail_jax.cli import main
+
+    cfg = small_config(**{"environment.thrust": False, "output.duration": 100.0,
+                          "output.save_interval": 100.0 / (N_SAVES - 1)})
+    out = tmp_path / "run.nc"
+    assert main(["run", _write_config(tmp_path / "c.toml", cfg), "-o", str(out), "--no-progress"]) == 0
+    assert "status: ok" in capsys.readouterr().out
+    ds = xr.open_dataset(out, engine="h5netcdf")
+    assert ds.sizes["time"] == N_SAVES and ds.sizes["tether"] == 4 and ds.sizes["aux"] == 4
+    assert all("units" in ds[v].attrs for v in ds.data_vars)
+    assert es.config.load_config_text(ds.attrs["config"]) == cfg
+    assert ds.attrs["status"] == "ok"
+
+
+def test_max_steps_keeps_the_computed_part_and_exits_1(tmp_path, capsys):
+    """A run stopped by solver.max_steps writes the saved times it reached and exits with 1."""
+    import xarray as xr
+
+    from esail_jax.cli import main
+
+    cfg = small_config(**{"environment.thrust": False, "output.duration": 100.0,
+                          "output.save_interval": 100.0 / (N_SAVES - 1), "solver.max_steps": 300})
+    out = tmp_path / "partial.nc"
+    assert main(["run", _write_config(tmp_path / "c.toml", cfg), "-o", str(out), "--no-progress"]) == 1
+    err = capsys.readouterr().err
+    assert "max_steps" in err and "Traceback" not in err
+    ds = xr.open_dataset(out, engine="h5netcdf")
+    assert ds.attrs["status"] == "max_steps"
+    assert 1 <= ds.sizes["time"] < N_SAVES
+    assert np.all(np.isfinite(ds.spin_rate.values))
