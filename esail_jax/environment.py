@@ -91,7 +91,7 @@ def thrust_per_length(tangent, wind, density, temperature_ev, voltage, wire_radi
     v_perp = wind - _dot(wind, tangent) * tangent
     v2 = _dot(v_perp, v_perp)
     r0 = debye_diameter(density, temperature_ev)
-    safe_v = jnp.where(voltage > 0, voltage, 1.0)
+    safe_v = jnp.where(voltage > 0, voltage, 1e4)  # any benign value: masked below
     a = PROTON_MASS * jnp.log(r0 / wire_radius) / (ELEMENTARY_CHARGE * safe_v)
     x = a * v2
     safe_x = jnp.where(x > 1e-12, x, 1.0)

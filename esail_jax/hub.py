@@ -121,7 +121,7 @@ def gravity_gradient_torque(r_sun, a, inertia_b, mu):
 
 
 def gravity_gradient_potential(r_sun, a, inertia_b, mu):
-    """Potential (J) of the gravity-gradient torque: ``mu/(2R^3) (tr J - 3 R^T J R / R^2)``."""
+    """Potential (J) of the gravity-gradient torque (MacCullagh): ``-mu/(2R^3) (tr J - 3 R^T J R / R^2)``."""
     j = a @ inertia_b @ a.T
     r2 = r_sun @ r_sun
-    return mu / (2.0 * r2 * jnp.sqrt(r2)) * (jnp.trace(j) - 3.0 * (r_sun @ j @ r_sun) / r2)
+    return -mu / (2.0 * r2 * jnp.sqrt(r2)) * (jnp.trace(j) - 3.0 * (r_sun @ j @ r_sun) / r2)

@@ -5,6 +5,8 @@ analytic formula, a quadrature, exact decimal arithmetic) and states its
 tolerance and why. float64 is enabled in ``conftest.py``.
 """
 
+import subprocess
+import sys
 from decimal import Decimal, getcontext
 
 import jax
@@ -780,3 +782,59 @@ def test_scatter_is_transpose_of_nodes(structure):
     assert abs(lhs - rhs) < 1e-12 * (1.0 + abs(rhs))
     # the map is not trivially zero
     assert abs(rhs) > 1e-3
+
+
+# --------------------------------------------------------------------------
+# 6. batching and precision of the kernels as the assembly uses them
+# --------------------------------------------------------------------------
+
+
+def test_kernels_broadcast_over_tethers_and_elements():
+    """Kernels on (3, t, e) arrays equal the same kernels applied element by element."""
+    rng = np.random.default_rng(1400)
+    t, e = 2, 3
+    l0 = rng.uniform(0.5, 2.0, size=(t, e))
+    eps = rng.uniform(-0.05, 0.05, size=(t, e))
+    xa = rng.normal(size=(3, t, e))
+    dirs = rng.normal(size=(3, t, e))
+    xb = xa + dirs / np.linalg.norm(dirs, axis=0) * l0 * np.sqrt(1 + 2 * eps)
+    va, vb = rng.normal(size=(3, t, e)), rng.normal(size=(3, t, e))
+    args = lambda sl: tuple(jnp.asarray(a[sl]) for a in (xa, xb, va, vb))
+    for sw in (None, 1e-3):
+        fa, fb = tether.internal_forces(*args((slice(None),)), jnp.asarray(l0), EA, 0.1, sw)
+        ten = tether.tension(*args((slice(None),)), jnp.asarray(l0), EA, 0.1, sw)
+        for i in range(t):
+            for j in range(e):
+                ga, gb = tether.internal_forces(*args((slice(None), i, j)), l0[i, j], EA, 0.1, sw)
+                # identical arithmetic, different layout: 1e-14 relative
+                np.testing.assert_allclose(np.asarray(fb[:, i, j]), np.asarray(gb), rtol=1e-14, atol=1e-300)
+                np.testing.assert_allclose(np.asarray(fa[:, i, j]), np.asarray(ga), rtol=1e-14, atol=1e-300)
+                tij = tether.tension(*args((slice(None), i, j)), l0[i, j], EA, 0.1, sw)
+                np.testing.assert_allclose(float(ten[i, j]), float(tij), rtol=1e-14, atol=1e-300)
+    ref = jnp.asarray(AU * unit(rng.normal(size=3)))
+    x = jnp.asarray(1e3 * rng.normal(size=(3, t, e)))
+    g = environment.relative_gravity(ref, x, MU_SUN)
+    phi = environment.relative_potential(ref, x, MU_SUN)
+    wind = jnp.asarray(4e5 * unit(rng.normal(size=3)))
+    tang = jnp.asarray(dirs / np.linalg.norm(dirs, axis=0))
+    f = environment.thrust_per_length(tang, wind[:, None, None], 7.3e6, 12.0, 20e3, 3.69e-5, 11.74)
+    for i in range(t):
+        for j in range(e):
+            np.testing.assert_allclose(np.asarray(g[:, i, j]), np.asarray(environment.relative_gravity(ref, x[:, i, j], MU_SUN)), rtol=1e-14)
+            np.testing.assert_allclose(float(phi[i, j]), float(environment.relative_potential(ref, x[:, i, j], MU_SUN)), rtol=1e-14)
+            np.testing.assert_allclose(np.asarray(f[:, i, j]), np.asarray(_thrust(tang[:, i, j], wind)), rtol=1e-14, atol=1e-300)
+
+
+def test_module_constants_are_float64_without_prior_x64():
+    """Importing esail_jax in a fresh process (x64 not enabled beforehand) must give
+    float64 module-level constants (MODEL: float64 everywhere)."""
+    code = (
+        "import esail_jax, jax\n"
+        "from esail_jax import tether\n"
+        "print(tether.GAUSS_S.dtype, tether.GAUSS_W.dtype, jax.config.jax_enable_x64)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
+    s_dtype, w_dtype, x64 = out.stdout.split()
+    assert x64 == "True"  # the package enables x64 on import (esail_jax.simulate)...
+    # ...but constants created before that are float32 (Gauss points off by ~5e-9)
+    assert (s_dtype, w_dtype) == ("float64", "float64")
