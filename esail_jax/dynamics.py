@@ -85,16 +85,14 @@ class Evaluation(NamedTuple):
     multipliers: jax.Array  # (6,) hub constraint multipliers
 
 
-def _tidal_nodes(chain, l0, rho, tidal, lumped):
+def _tidal_nodes(chain, l0, rho, tidal):
     """Consistent nodal gravity (3, t, e+1) on a chain in the linear tidal field ``tidal`` (3, 3).
 
     ``g(ref + x) - g(ref) = G x + O(|x|^2 / R^4)``: over a 10 km sail 100 km
     from the reference the neglected term is ~1e-15 m/s^2. The integral of
     ``N^T rho G x`` over linear elements is the consistent mass action on
-    ``G x``; ``lumped`` is ignored here on purpose (the load is integrated
-    exactly, whichever mass matrix is used).
+    ``G x``: the load is integrated exactly, whichever mass matrix is used.
     """
-    del lumped
     return _chain_mass_action(jnp.einsum("ij,jte->ite", tidal, chain), l0, rho, False)
 
 
@@ -163,11 +161,11 @@ def evaluate(t, state, system):
         tau_gg = p.gravity * hub.gravity_gradient_torque(ref_pos + ph[:, 0], frame, system.inertia_b, MU_SUN)
         f_hub = hub.torque_force(tau_gg, ph).at[:, 0].add(g_hub)
         tidal = p.gravity * tidal_tensor(ref_pos, MU_SUN)
-        f_main = f_main + _tidal_nodes(main, system.l0_main, p.main_linear_density, tidal, s.main_lumped)
+        f_main = f_main + _tidal_nodes(main, system.l0_main, p.main_linear_density, tidal)
         g_ru = environment.relative_gravity(ref_pos, main[:, :, -1], MU_SUN)
         f_main = f_main.at[:, :, -1].add(p.gravity * p.remote_unit_mass * g_ru)
         if s.aux:
-            f_aux = f_aux + _tidal_nodes(aux, system.l0_aux, p.aux_linear_density, tidal, s.aux_lumped)
+            f_aux = f_aux + _tidal_nodes(aux, system.l0_aux, p.aux_linear_density, tidal)
         thrust_nodes = _thrust_nodes(main, ref_pos + ph[:, 0], p)
         f_main = f_main + thrust_nodes
 

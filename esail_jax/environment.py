@@ -94,7 +94,15 @@ def thrust_per_length(tangent, wind, density, temperature_ev, voltage, wire_radi
     safe_v = jnp.where(voltage > 0, voltage, 1e4)  # any benign value: masked below
     a = PROTON_MASS * jnp.log(r0 / wire_radius) / (ELEMENTARY_CHARGE * safe_v)
     x = a * v2
-    safe_x = jnp.where(x > 1e-12, x, 1.0)
-    ratio = jnp.where(x > 1e-12, v2 / jnp.expm1(safe_x), 1.0 / a - 0.5 * v2)
-    f = k * PROTON_MASS * density * r0 * jnp.sqrt(ratio) * v_perp
+    # sqrt(v^2 / expm1(x)) in three gradient-safe pieces: a series near 0,
+    # the plain form, and |v| exp(-x/2) where expm1 would overflow (low voltage)
+    mid = (x > 1e-12) & (x <= 30.0)
+    safe_x = jnp.where(mid, x, 1.0)
+    safe_v2 = jnp.where(x > 30.0, v2, 1.0)
+    root = jnp.where(
+        x > 30.0,
+        jnp.sqrt(safe_v2) * jnp.exp(-0.5 * jnp.where(x > 30.0, x, 0.0)),
+        jnp.sqrt(jnp.where(mid, v2 / jnp.expm1(safe_x), jnp.where(x <= 1e-12, 1.0 / a - 0.5 * v2, 1.0))),
+    )
+    f = k * PROTON_MASS * density * r0 * root * v_perp
     return jnp.where(voltage > 0, f, 0.0 * f)

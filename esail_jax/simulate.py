@@ -18,6 +18,7 @@ import numpy as np
 
 from . import config as config_mod
 from . import initial
+from .constants import AU
 from .dynamics import State, project, vector_field
 from .observables import observe
 from .system import Params, Structure, assemble
@@ -92,8 +93,6 @@ def model_from_config(cfg):
         control_mode=ctl.mode,
         smooth_saturation=ctl.saturation == "smooth",
     )
-    from .constants import AU
-
     params = Params(
         hub_mass=hb.mass,
         hub_radius=hb.radius,

@@ -10,10 +10,12 @@ its batched dot products, which are slow on XLA:CPU.
 """
 
 import jax.numpy as jnp
+import numpy as np
 
-# Two-point Gauss-Legendre rule on s in [0, 1] (exact for cubics).
-GAUSS_S = jnp.array([0.5 - 0.5 / 3**0.5, 0.5 + 0.5 / 3**0.5])
-GAUSS_W = jnp.array([0.5, 0.5])
+# Two-point Gauss-Legendre rule on s in [0, 1] (exact for cubics); numpy
+# float64 so that the rule does not depend on when x64 is switched on.
+GAUSS_S = np.array([0.5 - 0.5 / 3**0.5, 0.5 + 0.5 / 3**0.5])
+GAUSS_W = np.array([0.5, 0.5])
 
 
 def _dot(a, b):

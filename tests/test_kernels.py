@@ -52,10 +52,6 @@ def rel_err(a, b):
     return np.max(np.abs(a - b)) / np.max(np.abs(b))
 
 
-def skew(w):
-    return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
-
-
 # jitted once per Structure (static): eager dispatch of the assembly is slow on CPU
 _assemble = jax.jit(system.assemble, static_argnums=0)
 _evaluate = jax.jit(dynamics.evaluate)
@@ -544,7 +540,6 @@ def _thrust_ref(v_perp, n, te, voltage, rw, k):
     return k * PROTON_MASS * n * r0 * vp * v_perp / np.sqrt(np.exp(expo) - 1.0)
 
 
-TABLE1 = dict(voltage=20e3, wire_radius=3.69e-5, k=11.74)
 
 
 def _thrust(tangent, wind, n=7.3e6, te=12.0, voltage=20e3, k=11.74):
@@ -584,6 +579,19 @@ def test_thrust_zero_at_zero_voltage():
     assert np.all(f == 0.0)  # exact: switched off with where
     g = np.asarray(jax.jacfwd(lambda t: _thrust(t, wind, voltage=0.0))(jnp.asarray(tangent)))
     assert np.all(np.isfinite(g))
+
+
+@pytest.mark.parametrize("voltage", [1.0, 20.0])
+def test_thrust_gradient_finite_at_low_voltage(voltage):
+    """At a few volts a v_perp^2 ~ 1e3..1e4: expm1 overflows to inf, the thrust
+    underflows to 0 (correct), and its derivative must stay finite (0), not NaN."""
+    tangent, wind = np.array([0.0, 1.0, 0.0]), np.array([4e5, 0.0, 0.0])
+    f = np.asarray(_thrust(tangent, wind, voltage=voltage))
+    assert np.all(np.isfinite(f)) and np.linalg.norm(f) < 1e-100
+    g = np.asarray(jax.jacfwd(lambda t: _thrust(t, wind, voltage=voltage))(jnp.asarray(tangent)))
+    assert np.all(np.isfinite(g))
+    gv = float(jax.grad(lambda v: _thrust(tangent, wind, voltage=v)[0])(voltage))
+    assert np.isfinite(gv)
 
 
 def test_thrust_linear_in_coefficient():
