@@ -38,6 +38,12 @@ SOLVERS = {
 
 STATUS_OK = "ok"
 
+ADJOINTS = {
+    "checkpoint": diffrax.RecursiveCheckpointAdjoint,
+    "forward": diffrax.ForwardMode,
+    "direct": diffrax.DirectAdjoint,
+}
+
 
 def projected(solver_cls):
     """``solver_cls`` whose every step ends with :func:`esail_jax.dynamics.project`.
@@ -67,6 +73,7 @@ class SolverOptions:
     max_steps: int = 10_000_000
     initial_state: str = "unstretched"
     progress: bool = False
+    adjoint: str = "checkpoint"  # "checkpoint" (reverse mode), "forward" (jvp/jacfwd), "direct"
 
 
 class Controls(eqx.Module):
@@ -198,6 +205,7 @@ def solve(structure, params, options, controls, ts, y0=None):
         max_steps=options.max_steps,
         event=diffrax.Event(_nonfinite),
         progress_meter=meter,
+        adjoint=ADJOINTS[options.adjoint](),
         throw=False,
     )
     obs, final = sol.ys
