@@ -117,8 +117,45 @@ def _cmd_tune(args: argparse.Namespace) -> int:
 
 
 def _cmd_plot(args: argparse.Namespace) -> int:
-    """Draw the paper's figure set for a run file."""
-    return _not_available("plot")
+    """Draw the paper's figure set for one or more run files (overlaid) as PNGs."""
+    from esail_jax import plot
+
+    files = args.run_files
+    labels = args.label or None
+    if labels is not None and len(labels) != len(files):
+        raise UsageError(f"--label given {len(labels)} times for {len(files)} run files (give one per file)")
+    wanted = None
+    if args.figures:
+        wanted = [name.strip() for name in args.figures.split(",") if name.strip()]
+        known = [*plot.FIGURES, "overview"]
+        for name in wanted:
+            if name not in known:
+                raise UsageError(f"--figures: unknown figure '{name}'; figures are {', '.join(known)}")
+    if args.dpi <= 0:
+        raise UsageError(f"--dpi = {args.dpi}: must be > 0")
+    try:
+        runs = [plot.load_run(path) for path in files]  # every input checked before anything is written
+    except plot.RunFileError as err:
+        raise UsageError(str(err)) from None
+    if labels is None:
+        stems = [Path(path).stem for path in files]
+        labels = stems if len(set(stems)) == len(stems) else [str(path) for path in files]
+        if len(files) == 1:
+            labels = [""]
+    runs = plot.runs_of(runs, labels)
+    if not any(ds.sizes.get("time", 0) for _, ds in runs):
+        raise UsageError(f"nothing to plot: {', '.join(files)} has no saved times")
+    outdir = Path(args.output) if args.output else Path(f"{Path(files[0]).stem}_figures")
+    if outdir.exists() and not outdir.is_dir():
+        raise UsageError(f"cannot write figures to '{outdir}': it is not a directory")
+    try:
+        outdir.mkdir(parents=True, exist_ok=True)
+        written = plot.figure_set(runs, outdir, figures=wanted, dpi=args.dpi)
+    except OSError as err:
+        raise UsageError(f"cannot write figures to '{outdir}': {err.strerror or err}") from None
+    for path in written:
+        print(path)
+    return EXIT_OK
 
 
 def _cmd_resume(args: argparse.Namespace) -> int:
@@ -167,9 +204,16 @@ def build_parser() -> argparse.ArgumentParser:
     _add_set(tune)
     tune.set_defaults(func=_cmd_tune)
 
-    plot = sub.add_parser("plot", help="draw the paper's figures for a run")
-    plot.add_argument("run_file", metavar="RUN.nc")
-    plot.add_argument("-o", "--output", metavar="FIGDIR")
+    plot = sub.add_parser("plot", help="draw the paper's figures for a run (several runs: overlaid)")
+    plot.add_argument("run_files", nargs="+", metavar="RUN.nc",
+                      help="result files; a sweep file overlays its members")
+    plot.add_argument("-o", "--output", metavar="FIGDIR",
+                      help="directory for the PNGs (default: RUN_figures, from the first file's name)")
+    plot.add_argument("--label", action="append", default=[], metavar="LABEL",
+                      help="legend label of each run file, in order (repeatable; default: file names)")
+    plot.add_argument("--figures", metavar="NAME,...",
+                      help="draw only these figures (default: all that the runs have, and overview)")
+    plot.add_argument("--dpi", type=int, default=120, help="PNG resolution (default: 120)")
     plot.set_defaults(func=_cmd_plot)
 
     check = sub.add_parser("check", help="validate a config and print it resolved")

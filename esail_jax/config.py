@@ -21,7 +21,7 @@ import difflib
 import math
 import numbers
 import tomllib
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from types import MappingProxyType
@@ -35,6 +35,8 @@ __all__ = [
     "Config",
     "ConfigError",
     "Key",
+    "RULES",
+    "Rule",
     "Section",
     "aux_length",
     "default_config",
@@ -210,7 +212,7 @@ _SCHEMA: dict[str, dict[str, Key]] = {
         "rtol": _f(1e-8, "1", "Relative tolerance of the step-size controller.", lo=0.0, lo_open=True, hi=1.0, hi_open=True),
         "atol": _f(1e-8, "1", "Absolute tolerance of the step-size controller.", **_POS),
         "dt0": _f(0.01, "s", "Initial (or fixed) step size.", **_POS),
-        "max_steps": _i(10_000_000, "1", "Maximum number of solver steps.", lo=1),
+        "max_steps": _i(10_000_000, "1", "Maximum number of solver steps.", lo=1, hi=1e12),
         "constraint_tolerance": _f(1e-10, "1", "Tolerance on the constraint residuals.", **_POS),
         "constraint_stabilization": _f(1.0, "1/s", "Baumgarte stabilisation rate of the constraint drift.", **_NONNEG),
         "tension_model": _s("hard", "Slack tether law: hard max(eps, 0) or a softplus.", ("hard", "smooth")),
@@ -291,7 +293,25 @@ def _split_dotted(dotted: str) -> tuple[str, str]:
 
 
 def _bad(dotted: str, value: Any, rule: str) -> ConfigError:
-    return ConfigError(f"{dotted} = {value!r}: {rule}")
+    return ConfigError(f"{dotted} = {_short(value)!r}: {rule}")
+
+
+class _Shown(str):
+    """A value's text, shown without quotes in a message."""
+
+    def __repr__(self) -> str:
+        return str(self)
+
+
+def _short(value: Any, limit: int = 60) -> Any:
+    """The value, or its repr cut to ``limit`` characters, for a one-line message."""
+    if isinstance(value, _Shown):
+        return value
+    try:
+        text = repr(value)
+    except ValueError:  # an int too long to print
+        return _Shown(f"<{type(value).__name__} too large to print>")
+    return value if len(text) <= limit else _Shown(text[: limit - 3] + "...")
 
 
 def _coerce(dotted: str, key: Key, value: Any) -> Any:
@@ -328,7 +348,11 @@ def _number(dotted: str, key: Key, value: Any) -> float | int:
     """A finite float or integral int for a numeric key."""
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise _bad(dotted, value, f"expected {_kind_word(key)}, got {type(value).__name__}")
-    if not math.isfinite(value):
+    try:
+        finite = math.isfinite(value)
+    except OverflowError:  # an int beyond float range (TOML integers are unbounded)
+        raise _bad(dotted, value, f"too large: expected {_kind_word(key)}") from None
+    if not finite:
         raise _bad(dotted, value, "must be a finite number")
     if key.kind is float:
         return float(value)
@@ -339,41 +363,150 @@ def _number(dotted: str, key: Key, value: Any) -> float | int:
     raise _bad(dotted, value, f"expected {_kind_word(key)}")
 
 
-def _check_consistency(v: Mapping[str, Mapping[str, Any]]) -> None:
-    """Cross-key checks: combinations that are each valid but not together."""
-    mt, aux, dep, ctl, out, sol = (
-        v["main_tether"], v["aux_tether"], v["deployment"], v["control"], v["output"], v["solver"],
-    )
-    if aux["enabled"] and mt["count"] < 3:
-        raise ConfigError(
-            f"aux_tether.enabled = true with main_tether.count = {mt['count']}: "
+@dataclass(frozen=True)
+class Rule:
+    """A cross-key check: valid keys that are refused together.
+
+    ``check(values)`` returns the refusal message (naming the keys, their
+    values and what is required) or ``None``; ``doc`` says the rule in words
+    for the configuration reference.
+    """
+
+    keys: tuple[str, ...]
+    doc: str
+    check: Callable[[Mapping[str, Mapping[str, Any]]], str | None]
+
+
+RULES: list[Rule] = []
+
+
+def _rule(*keys: str, doc: str):
+    """Register the decorated function as a :class:`Rule` over ``keys``."""
+
+    def register(check):
+        RULES.append(Rule(tuple(keys), doc, check))
+        return check
+
+    return register
+
+
+@_rule("aux_tether.enabled", "main_tether.count",
+       doc="An auxiliary ring needs at least 3 main tethers.")
+def _aux_ring(v):
+    if v["aux_tether"]["enabled"] and v["main_tether"]["count"] < 3:
+        return (
+            f"aux_tether.enabled = true with main_tether.count = {v['main_tether']['count']}: "
             "an auxiliary ring needs at least 3 main tethers (set aux_tether.enabled = false)"
         )
-    if dep["enabled"] and dep["final_length"] < dep["initial_length"]:
-        raise ConfigError(
+    return None
+
+
+@_rule("deployment.final_length", "deployment.initial_length", "deployment.speed",
+       doc="With deployment enabled and a positive speed, final_length must be >= initial_length "
+           "(tethers are reeled out, never in).")
+def _deploy_direction(v):
+    dep = v["deployment"]
+    if dep["enabled"] and dep["speed"] > 0 and dep["final_length"] < dep["initial_length"]:
+        return (
             f"deployment.final_length = {dep['final_length']!r} is less than "
-            f"deployment.initial_length = {dep['initial_length']!r}: "
-            "tethers are reeled out, so final_length must be >= initial_length"
+            f"deployment.initial_length = {dep['initial_length']!r} with deployment.speed = "
+            f"{dep['speed']!r}: tethers are reeled out, so final_length must be >= initial_length"
         )
-    if ctl["stop"] is not None and ctl["stop"] < ctl["start"]:
-        raise ConfigError(
-            f"control.stop = {ctl['stop']!r} is before control.start = {ctl['start']!r}: "
-            "control.stop must be >= control.start"
+    return None
+
+
+@_rule("deployment.speed", "deployment.initial_length", "deployment.final_length",
+       doc="With deployment enabled and speed 0, initial_length must equal final_length.")
+def _deploy_speed(v):
+    dep = v["deployment"]
+    if dep["enabled"] and dep["speed"] == 0 and dep["final_length"] != dep["initial_length"]:
+        return (
+            f"deployment.speed = {dep['speed']!r} with deployment.initial_length = "
+            f"{dep['initial_length']!r} and deployment.final_length = {dep['final_length']!r}: "
+            "the tethers would never reach final_length (deployment.speed must be > 0)"
         )
+    return None
+
+
+@_rule("deployment.start", "output.duration",
+       doc="With deployment enabled, deployment.start must be < output.duration.")
+def _deploy_window(v):
+    dep, out = v["deployment"], v["output"]
+    if dep["enabled"] and dep["start"] >= out["duration"]:
+        return (
+            f"deployment.start = {dep['start']!r} with output.duration = {out['duration']!r}: "
+            "the deployment starts after the run ends (deployment.start must be < output.duration)"
+        )
+    return None
+
+
+@_rule("control.stop", "control.start",
+       doc="control.stop, when set, must be > control.start (a non-empty window).")
+def _control_order(v):
+    ctl = v["control"]
+    if ctl["stop"] is not None and ctl["stop"] <= ctl["start"]:
+        return (
+            f"control.stop = {ctl['stop']!r} is not after control.start = {ctl['start']!r}: "
+            "control.stop must be > control.start"
+        )
+    return None
+
+
+@_rule("control.start", "output.duration",
+       doc="With control.mode other than 'none', control.start must be < output.duration.")
+def _control_window(v):
+    ctl, out = v["control"], v["output"]
     if ctl["mode"] != "none" and ctl["start"] >= out["duration"]:
-        raise ConfigError(
+        return (
             f"control.start = {ctl['start']!r} with output.duration = {out['duration']!r}: "
             "the control window starts after the run ends (control.start must be < output.duration)"
         )
+    return None
+
+
+@_rule("output.save_interval", "output.duration",
+       doc="output.save_interval must be <= output.duration.")
+def _save_interval(v):
+    out = v["output"]
     if out["save_interval"] > out["duration"]:
-        raise ConfigError(
+        return (
             f"output.save_interval = {out['save_interval']!r}: must be <= "
             f"output.duration = {out['duration']!r}"
         )
+    return None
+
+
+@_rule("solver.dt0", "output.duration", doc="solver.dt0 must be <= output.duration.")
+def _first_step(v):
+    sol, out = v["solver"], v["output"]
     if sol["dt0"] > out["duration"]:
-        raise ConfigError(
-            f"solver.dt0 = {sol['dt0']!r}: must be <= output.duration = {out['duration']!r}"
+        return f"solver.dt0 = {sol['dt0']!r}: must be <= output.duration = {out['duration']!r}"
+    return None
+
+
+@_rule("solver.max_steps", "solver.adaptive", "solver.dt0", "output.duration",
+       doc="With fixed steps (solver.adaptive = false), solver.max_steps must be >= "
+           "output.duration / solver.dt0.")
+def _fixed_steps(v):
+    sol, out = v["solver"], v["output"]
+    if sol["adaptive"]:
+        return None
+    needed = out["duration"] / sol["dt0"]
+    if needed * (1 - 1e-12) > sol["max_steps"]:
+        return (
+            f"solver.max_steps = {sol['max_steps']!r} with solver.adaptive = false: "
+            f"output.duration / solver.dt0 = {needed:.6g} fixed steps are needed "
+            "(raise solver.max_steps or solver.dt0)"
         )
+    return None
+
+
+def _check_consistency(v: Mapping[str, Mapping[str, Any]]) -> None:
+    """Apply every :data:`RULES` entry; raise ConfigError on the first refusal."""
+    for rule in RULES:
+        message = rule.check(v)
+        if message:
+            raise ConfigError(message)
 
 
 def _resolve(sections: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
@@ -383,7 +516,7 @@ def _resolve(sections: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
             raise _unknown_section(section)
         if not isinstance(given, Mapping):
             raise ConfigError(
-                f"section '{section}' must be a table of keys, got {type(given).__name__} {given!r}"
+                f"section '{section}' must be a table of keys, got {type(given).__name__} {_short(given)!r}"
             )
         for name in given:
             if name not in SCHEMA[section]:
@@ -539,7 +672,7 @@ class Config:
                 raise _unknown_section(name)
             if not isinstance(value, Mapping):
                 raise ConfigError(
-                    f"section '{name}' must be given as a dict, got {type(value).__name__} {value!r}"
+                    f"section '{name}' must be given as a dict, got {type(value).__name__} {_short(value)!r}"
                 )
             nested[name].update(value)
         return Config(**nested)
@@ -570,6 +703,20 @@ class Config:
         notes = [_density_warning(self, "main_tether", "aluminium", 2700.0)]
         if self.aux_tether.enabled:
             notes.append(_density_warning(self, "aux_tether", "Kapton", 1420.0))
+        ctl, dep, out = self.control, self.deployment, self.output
+        if ctl.mode != "none" and ctl.gain_hub == 0:
+            notes.append(f"control.mode = {ctl.mode!r} with control.gain_hub = 0: the hub applies no torque")
+        if ctl.mode == "hub+remote" and ctl.gain_remote == 0:
+            notes.append("control.mode = 'hub+remote' with control.gain_remote = 0: "
+                         "the remote units apply no force")
+        if dep.enabled and dep.speed > 0:
+            end = dep.start + (dep.final_length - dep.initial_length) / dep.speed
+            if end > out.duration:
+                notes.append(f"deployment ends at t = {end:.6g} s, after output.duration = "
+                             f"{out.duration:.6g} s: the tethers will not reach deployment.final_length")
+        if out.checkpoint_interval is not None and out.checkpoint_interval > out.duration:
+            notes.append(f"output.checkpoint_interval = {out.checkpoint_interval:g} s is longer than "
+                         f"output.duration = {out.duration:g} s: no checkpoint will be written")
         return [n for n in notes if n]
 
 
@@ -584,16 +731,20 @@ def _density_warning(cfg: Config, section: str, material: str, rho: float) -> st
     """A warning if a tether's implied material density is implausible, else ''."""
     sec = cfg._sections[section]
     area = math.pi * sec["radius"] ** 2
-    density = sec["linear_density"] / area
+    density = sec["linear_density"] / area if area > 0 else math.inf  # radius**2 may underflow
     lo, hi = _DENSITY_RANGE
     if lo <= density <= hi:
         return ""
     return (
         f"{section}: implied material density linear_density / (pi radius^2) = "
-        f"{density:.4g} kg/m^3 is outside [{lo:g}, {hi:g}] kg/m^3; a {material} tether "
+        f"{density:.4g} kg/m^3 is outside [{lo:g}, {hi:g}] kg/m^3; {_article(material)} {material} tether "
         f"({rho:g} kg/m^3) of radius {sec['radius']:g} m would have "
         f"{section}.linear_density = {rho * area:.4g} kg/m"
     )
+
+
+def _article(word: str) -> str:
+    return "an" if word[:1].lower() in "aeiou" else "a"
 
 
 # --------------------------------------------------------------------------
@@ -648,7 +799,7 @@ def load_config_text(text: str, source: str = "<string>") -> Config:
     """A Config from TOML text; TOML syntax errors become ConfigError."""
     try:
         data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as err:
+    except ValueError as err:  # TOMLDecodeError, or an integer too long to convert
         raise ConfigError(f"{source}: invalid TOML: {err}") from None
     return Config(**data)
 

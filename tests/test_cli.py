@@ -144,7 +144,7 @@ def test_run_numerical_failure_exits_1_and_keeps_partial_file(tmp_path, fake_eng
     assert "Traceback" not in err
 
 
-@pytest.mark.parametrize("command", [["sweep", "c.toml"], ["tune", "c.toml"], ["plot", "r.nc"], ["resume", "c.ckpt"]])
+@pytest.mark.parametrize("command", [["sweep", "c.toml"], ["tune", "c.toml"], ["resume", "c.ckpt"]])
 def test_later_subcommands_say_not_available(command, capsys):
     _assert_user_error(capsys, main(command), f"'esail {command[0]}' is not available")
 

@@ -167,7 +167,9 @@ BAD_CONFIGS = [
     ({"solver": {"method": "rk4"}}, "solver.method", "'dopri8'"),
     ({"solver": {"method": 5}}, "solver.method", "string"),
     ({"solver": {"rtol": 1.0}}, "solver.rtol", "(0, 1)"),
-    ({"solver": {"max_steps": 0}}, "solver.max_steps", ">= 1"),
+    ({"solver": {"max_steps": 0}}, "solver.max_steps", "[1, 1e+12]"),
+    ({"solver": {"max_steps": 10**13}}, "solver.max_steps", "[1, 1e+12]"),
+    ({"hub": {"mass": 10**400}}, "hub.mass", "too large"),
     ({"solver": {"dt0": 1e6}}, "solver.dt0", "output.duration"),
     ({"main_tether": {"mass_matrix": "diagonal"}}, "main_tether.mass_matrix", "'lumped'"),
     ({"environment": {"sun_distance_au": 0.0}}, "environment.sun_distance_au", "(0, 100]"),
@@ -177,6 +179,7 @@ BAD_CONFIGS = [
     ({"control": {"mode": "remote"}}, "control.mode", "'hub+remote'"),
     ({"control": {"gain_hub": -1.0}}, "control.gain_hub", ">= 0"),
     ({"control": {"start": 100.0, "stop": 50.0}}, "control.stop", "control.start"),
+    ({"control": {"start": 10.0, "stop": 10.0}}, "control.stop", "must be > control.start"),
     ({"control": {"mode": "hub", "start": 54000.0}}, "control.start", "after the run ends"),
     ({"output": {"save_interval": 60.0, "duration": 30.0}}, "output.save_interval", "output.duration"),
     ({"output": {"checkpoint_interval": 0.0}}, "output.checkpoint_interval", "> 0"),
@@ -208,8 +211,8 @@ def test_valid_edges_are_accepted():
         main_tether={"count": 2, "voltage": 0.0},
         aux_tether={"enabled": False},
         environment={"sun_distance_au": 100.0},
-        control={"mode": "hub", "start": 10.0, "stop": 10.0},
-        deployment={"enabled": True, "initial_length": 10.0, "final_length": 10.0},
+        control={"mode": "hub", "start": 10.0, "stop": 10.000001},
+        deployment={"enabled": True, "initial_length": 10.0, "final_length": 10.0, "speed": 0.0},
     )
     assert cfg.attitude.sail_angle_deg == -180.0
 
