@@ -485,7 +485,7 @@ FIGURES: dict[str, FigureSpec] = {
     "nutation": FigureSpec("Nutation angle", ("nutation",), paper="Fig 7d, 12c"),
     "coning": FigureSpec("Coning angle", ("coning",), paper="Fig 7c, 12d"),
     "sail_angle": FigureSpec("Sail angle", ("sail_angle",), paper="Fig 8"),
-    "control": FigureSpec("Control effort", ("control_torque", "control_force"), size=(8, 7), paper="Fig 18"),
+    "control": FigureSpec("Control effort", ("control_torque", "control_force"), size=(8, 7), paper="Fig 18-19"),
     "tether_lengths": FigureSpec("Tether lengths", ("tether_length_main", "tether_length_aux"),
                                  size=(8, 7), paper="Fig 19b"),
 }

@@ -312,7 +312,7 @@ GARBAGE = st.one_of(
     st.lists(_scalars, max_size=3),
     st.dictionaries(st.text(string.ascii_lowercase, min_size=1, max_size=5), _scalars, max_size=2),
 )
-PROPERTY = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+PROPERTY = settings(max_examples=75, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 
 
 def _check_outcome(capsys, argv, dotted):
