@@ -1,9 +1,12 @@
 """The configuration schema of an E-sail run: one source of truth.
 
 Every key of every section is declared once in :data:`SCHEMA` with its
-default (the paper's Table 1), kind, units, one-line doc and allowed range.
-:class:`Config` validates a nested set of values against it on construction,
-so a bad configuration is refused on the host before anything is compiled.
+default (the paper's Table 1), kind, units, one-line doc and allowed range;
+combinations of keys that are refused together are the :data:`RULES`.
+:class:`Config` validates a nested set of values against both on
+construction, so a bad configuration is refused on the host before anything
+is compiled. ``docs/config.md`` is generated from these tables
+(``python -m esail_jax.docs``).
 
 Type rules (documented contract):
 

@@ -232,6 +232,7 @@ class _Line:
     sel: Mapping[str, Any] = field(default_factory=dict)
     label: str = ""
     scale: float = 1.0
+    emphasis: bool = False  # drawn black and thicker for a single run (a mean over tethers)
 
 
 def _tether_lines(ds, var, dim, tethers, name):
@@ -257,12 +258,15 @@ def _draw_lines(ax, runs, lines_of: Callable[[xr.Dataset], list[_Line]], scale: 
         t = _hours(ds)
         for k, ln in enumerate(lines):
             y = np.asarray(ds[ln.var].isel(**ln.sel).values, float) * scale * ln.scale
+            width = 1.1
             if n_runs > 1:
                 colour, style = _colour(r, n_runs), _STYLES[k % len(_STYLES)]
+            elif ln.emphasis and len(lines) > 1:
+                colour, style, width = "k", "-", 2.0
             else:
                 colour, style = _colour(k, max(len(lines), 1)), "-"
             text = " ".join(p for p in (label, ln.label) if p) or None
-            ax.plot(t, y, style, color=colour, lw=1.1, label=text)
+            ax.plot(t, y, style, color=colour, lw=width, label=text)
             drawn += 1
     return drawn
 
@@ -387,7 +391,7 @@ def _spin_rates(fig, cell, runs, tethers, title):
 def _coning(fig, cell, runs, tethers, title):
     def lines(ds):
         per = _tether_lines(ds, "coning_angle", "tether", None, "tether") if tethers is None else []
-        return per + [_Line("coning_angle_mean", label="mean" if per else "")]
+        return per + [_Line("coning_angle_mean", label="mean" if per else "", emphasis=True)]
     return _single(fig, cell, runs, lines, "coning angle", _units(runs, "coning_angle_mean"), title)
 
 

@@ -156,7 +156,9 @@ def test_spin_rates_show_sail_and_hub(run):
 def test_coning_shows_every_tether_and_the_mean(run):
     ax = ep.figure("coning", run).axes[0]
     assert len(ax.get_lines()) == run.sizes["tether"] + 1
-    np.testing.assert_allclose(_line(ax, "mean").get_ydata(), np.degrees(run.coning_angle_mean.values))
+    mean = _line(ax, "mean")
+    np.testing.assert_allclose(mean.get_ydata(), np.degrees(run.coning_angle_mean.values), rtol=1e-15)
+    assert mean.get_color() == "k" and mean.get_linewidth() > _line(ax, "tether 0").get_linewidth()
 
 
 def test_overview_has_the_key_panels(run):
