@@ -162,7 +162,11 @@ def _sweep_members(ds: xr.Dataset) -> list[tuple[str, xr.Dataset]]:
         parts = [f"{c}={_fmt(ds[c].values[i])}" for c in varied]
         if not parts:
             parts = [f"sweep {_fmt(index[i])}"]
-        members.append((", ".join(parts), ds.isel(sweep=i)))
+        label = ", ".join(parts)
+        status = _fmt(ds["status"].values[i]) if "status" in ds and ds["status"].dims == ("sweep",) else "ok"
+        if status != "ok":  # a failed member is drawn up to where it stopped, and says so
+            label = f"{label} [{status}]"
+        members.append((label, ds.isel(sweep=i)))
     return members
 
 
@@ -512,6 +516,9 @@ def _new_figure(size, title, runs) -> Figure:
         title = f"{title} — {named[0]}"
     elif len(runs) > 1:
         title = f"{title} — {len(runs)} runs"
+    failed = [str(ds.attrs["status"]) for _, ds in runs if ds.attrs.get("status", "ok") != "ok"]
+    if len(runs) == 1 and failed:
+        title = f"{title} (run status: {failed[0]})"
     fig.suptitle(title)
     return fig
 

@@ -207,6 +207,15 @@ def test_sweep_dataset_overlays_its_members(run, tmp_path):
                                   np.degrees(members[2].nutation_angle.values))
 
 
+def test_failed_runs_say_so(run):
+    sweep = xr.concat([run, run], dim="sweep").assign_coords({"hub.spin_rate": ("sweep", [0.004, 0.005])})
+    sweep["status"] = ("sweep", np.array(["ok", "max_steps"], dtype=object))
+    assert [label for label, _ in ep.runs_of(sweep)] == ["hub.spin_rate=0.004", "hub.spin_rate=0.005 [max_steps]"]
+    broken = run.isel(time=slice(0, 10)).assign_attrs(status="nonfinite")
+    assert ep.figure("nutation", broken).get_suptitle().endswith("(run status: nonfinite)")
+    assert "status" not in ep.figure("nutation", run).get_suptitle()
+
+
 def test_overlay_from_paths_uses_file_names(run_file, run, tmp_path):
     second = tmp_path / "second.nc"
     write_dataset(synthetic_run(seed=3), second)
