@@ -26,6 +26,7 @@ import platform
 import time
 from pathlib import Path
 
+import diffrax
 import jax
 import jax.numpy as jnp
 
@@ -88,7 +89,7 @@ def main():
         })
         compile_s, run_s, steps, result = timed(cfg)
         elements = f"{cfg.main_tether.elements}+{cfg.aux_tether.elements}"
-        note = "" if int(result) == 0 else f"  (solver result {int(result)})"
+        note = "" if result == diffrax.RESULTS.successful else f"  ({diffrax.RESULTS[result]})"
         lines.append(
             f"{family:<21} {name:<24} {elements:>8} {compile_s:>10.1f} {run_s:>8.1f} {steps:>8d} "
             f"{args.duration / run_s:>13.1f} {1e3 * run_s / max(steps, 1):>8.3f}{note}"
