@@ -14,6 +14,7 @@ from .results import write_dataset as write_dataset
 from .simulate import model_from_config as model_from_config
 from .simulate import simulate as simulate
 from .simulate import solve as solve
+from .sweep import sweep as sweep  # es.sweep is the function; the module is esail_jax.sweep in sys.modules
 from .system import Params as Params
 from .system import Structure as Structure
 from .system import assemble as assemble

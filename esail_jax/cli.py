@@ -107,8 +107,53 @@ def _not_available(name: str) -> int:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    """Run a batch of configs varying some keys."""
-    return _not_available("sweep")
+    """Run a batch of configs varying some keys (one compile) and write them as one NetCDF file."""
+    from esail_jax.config import parse_override
+
+    if not args.vary:
+        raise UsageError("at least one --vary section.key=v1,v2,... is required")
+    if not args.output:
+        raise UsageError("-o/--output OUT.nc is required")
+    if args.chunk_size is not None and args.chunk_size < 1:
+        raise UsageError(f"--chunk-size = {args.chunk_size}: must be >= 1")
+    cfg = _resolve_config(args.config, args.set)
+    vary: dict[str, list] = {}
+    for text in args.vary:
+        key, eq, raw = text.partition("=")
+        key = key.strip()
+        if not eq or not key:
+            raise UsageError(f"bad --vary {text!r}: expected 'section.key=v1,v2,...'")
+        items = [item.strip() for item in raw.split(",")]
+        if not any(items):
+            raise UsageError(f"--vary {key}: the list of values is empty")
+        if not all(items):
+            raise UsageError(f"--vary {key}={raw}: empty value in the list")
+        if key in vary:
+            raise UsageError(f"--vary {key} is given twice")
+        vary[key] = [parse_override(f"{key}={item}")[1] for item in items]
+    out = Path(args.output)
+    _check_output_path(out)
+    _report_warnings(cfg)
+
+    from esail_jax.results import write_dataset
+    from esail_jax.sweep import sweep
+
+    ds = sweep(cfg, vary, zip=args.zip, chunk_size=args.chunk_size, cluster=args.cluster,
+               progress=not args.no_progress, mode=args.mode)
+    try:
+        write_dataset(ds, out)
+    except OSError as err:
+        raise UsageError(f"cannot write output '{out}': {err.strerror or err}") from None
+    status = ds["status"].values
+    failed = [i for i, s in enumerate(status) if s != "ok"]
+    print(f"sweep: {len(status)} members ({ds.attrs['mode']}, chunk {ds.attrs['chunk_size']}, "
+          f"{ds.attrs['devices']} devices) in {ds.attrs['wall_time']:.3g} s; {len(status) - len(failed)} ok -> '{out}'")
+    if failed:
+        shown = "; ".join(f"member {i}: {status[i]} ({ds['message'].values[i]})" for i in failed[:5])
+        more = f"; and {len(failed) - 5} more" if len(failed) > 5 else ""
+        _error(f"{len(failed)} of {len(status)} sweep members failed: {shown}{more} (all results in '{out}')")
+        return EXIT_FAILURE
+    return EXIT_OK
 
 
 def _cmd_tune(args: argparse.Namespace) -> int:
@@ -189,11 +234,18 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     run.set_defaults(func=_cmd_run)
 
-    sweep = sub.add_parser("sweep", help="run a batch varying some keys")
+    sweep = sub.add_parser("sweep", help="run a batch varying some keys (one compile)")
     sweep.add_argument("config", metavar="CONFIG")
-    sweep.add_argument("--vary", action="append", default=[], metavar="SECTION.KEY=V1,V2,...")
-    sweep.add_argument("-o", "--output", metavar="OUT.nc")
+    sweep.add_argument("--vary", action="append", default=[], metavar="SECTION.KEY=V1,V2,...",
+                       help="a key and its values (repeatable; Cartesian product unless --zip)")
+    sweep.add_argument("--zip", action="store_true", help="pair the --vary lists element by element")
+    sweep.add_argument("--chunk-size", type=int, metavar="N", help="members integrated together on one device")
+    sweep.add_argument("--cluster", metavar="ADDRESS", help="Dask scheduler address (pip install 'esail_jax[cluster]')")
+    sweep.add_argument("--mode", choices=("shared", "independent"), default="shared",
+                       help="one step size per chunk (fast, default) or per member")
+    sweep.add_argument("-o", "--output", metavar="OUT.nc", help="NetCDF output file (required)")
     _add_set(sweep)
+    sweep.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     sweep.set_defaults(func=_cmd_sweep)
 
     tune = sub.add_parser("tune", help="optimise parameters against an objective")
