@@ -206,7 +206,7 @@ def test_failed_member_does_not_lose_the_others(result, cfg):
     assert list(ds.status.values) == ["ok", "nonfinite", "ok", "ok"]
     assert np.isnan(ds.energy.values[1, 1:]).all()
     # The survivors still agree with the clean sweep to the integration tolerance (their steps differ).
-    for i, j in ((0, 0), (2, 2), (3, 4)):
+    for i, j in ((0, 0), (2, 4), (3, 0)):  # plan members (0, 40, 0 deg) -> module sweep members
         for name in SMOOTH:
             b = result[name].values[j]
             assert np.max(np.abs(ds[name].values[i] - b)) <= 1e-5 * (np.max(np.abs(b)) + 1e-30), name
