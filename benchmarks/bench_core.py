@@ -26,7 +26,11 @@ import esail_jax as es
 from esail_jax.simulate import model_from_config, solve
 
 
-def paper_case(duration, elements):
+FAST = {"main_tether.mass_matrix": "lumped", "aux_tether.mass_matrix": "lumped",
+        "solver.rtol": 1e-6, "solver.atol": 1e-6}
+
+
+def paper_case(duration, elements, **extra):
     return es.default_config().replace(**{
         "attitude.sail_angle_deg": 30.0,
         "attitude.configuration": "II",
@@ -34,6 +38,7 @@ def paper_case(duration, elements):
         "output.duration": duration,
         "output.save_interval": min(60.0, duration),
         "output.progress": False,
+        **extra,
     })
 
 
@@ -78,13 +83,18 @@ def main():
 
     lines = [f"# esail_jax core benchmark on {platform.processor() or platform.machine()}, "
              f"{os.cpu_count()} cores, JAX {jax.__version__} ({jax.devices()[0].platform})"]
-    compile_s, run_s, steps = timed_solve(paper_case(args.duration, args.elements))
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     lines += [
         "## paper case: 12 main + 12 aux tethers, alpha 30 deg, Type II, thrust on, Dopri8 adaptive",
-        f"{'elements':>8} {'sim s':>9} {'compile s':>10} {'wall s':>9} {'steps':>9} {'sim s/wall s':>13} {'peak RSS MiB':>13}",
-        f"{args.elements:>8} {args.duration:>9.0f} {compile_s:>10.1f} {run_s:>9.1f} {steps:>9d} "
-        f"{args.duration / run_s:>13.2f} {peak:>13.0f}",
+        f"{'settings':>28} {'elements':>8} {'sim s':>9} {'compile s':>10} {'wall s':>9} {'steps':>9} "
+        f"{'sim s/wall s':>13} {'peak RSS MiB':>13}",
+    ]
+    for name, extra in [("default (consistent, 1e-8)", {}), ("fast (lumped, 1e-6)", FAST)]:
+        compile_s, run_s, steps = timed_solve(paper_case(args.duration, args.elements, **extra))
+        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+        lines.append(f"{name:>28} {args.elements:>8} {args.duration:>9.0f} {compile_s:>10.1f} {run_s:>9.1f} "
+                     f"{steps:>9d} {args.duration / run_s:>13.2f} {peak:>13.0f}")
+        print(lines[-1], flush=True)
+    lines += [
         "",
         "## cost per fixed Dopri8 step (median of repeats)",
         f"{'tethers':>8} {'elements':>8} {'us/step':>9}",

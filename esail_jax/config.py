@@ -717,6 +717,16 @@ class Config:
             if end > out.duration:
                 notes.append(f"deployment ends at t = {end:.6g} s, after output.duration = "
                              f"{out.duration:.6g} s: the tethers will not reach deployment.final_length")
+        if dep.enabled:
+            mt = self.main_tether
+            nominal = dep.final_length / mt.elements
+            if dep.initial_length < nominal:
+                notes.append(f"deployment.initial_length = {dep.initial_length:g} m is shorter than one element "
+                             f"(deployment.final_length / main_tether.elements = {nominal:g} m): the first root "
+                             "element is stiffer than the others, which shortens the stable step")
+            if mt.length != dep.final_length:
+                notes.append(f"main_tether.length = {mt.length:g} m is not used with deployment: the tethers "
+                             "grow from deployment.initial_length to deployment.final_length")
         if out.checkpoint_interval is not None and out.checkpoint_interval > out.duration:
             notes.append(f"output.checkpoint_interval = {out.checkpoint_interval:g} s is longer than "
                          f"output.duration = {out.duration:g} s: no checkpoint will be written")

@@ -13,7 +13,7 @@ import jax.numpy as jnp
 
 from . import environment, hub, tether
 from .constants import MU_SUN
-from .system import _chain_mass_action, chain_forces, nodes, scatter
+from .system import _chain_mass_action, chain_forces, mass_solve, nodes, scatter
 
 
 class State(NamedTuple):
@@ -126,26 +126,52 @@ def _thrust_nodes(main, sun_pos, p):
     return chain_forces(half, half)
 
 
+def main_stiffness(system):
+    """Main element rest lengths (m, Ne) m and E A N; reeled elements (zero length) get no stiffness."""
+    l0, ea = system.l0_main, system.ea_main
+    if not system.structure.deployment:
+        return l0, ea
+    return jnp.where(l0 > 0, l0, 1.0), ea * (l0 > 0)
+
+
+def growth_flux(chain_d, rate_a, rate_b, rho, lumped):
+    """Momentum brought by tether leaving a reel into growing elements (3, t, e+1) N.
+
+    An element's rest length grows by ``rate_a`` (m/s) of material joining at
+    its first end with that end's velocity and ``rate_b`` at its second end:
+    ``rho (rate_a N(0) v_a + rate_b N(1) v_b) - M_e' v``. With it, momentum and
+    angular momentum pass from the reel to the tether exactly.
+    """
+    va, vb = ends(chain_d)
+    k = tether.mass_matrix(1.0, 1.0, lumped)  # M_e per unit mass
+    mdot = rho * (rate_a + rate_b)
+    fa = rho * rate_a * va - mdot * (k[0, 0] * va + k[0, 1] * vb)
+    fb = rho * rate_b * vb - mdot * (k[1, 0] * va + k[1, 1] * vb)
+    return chain_forces(fa, fb)
+
+
 def evaluate(t, state, system):
     """All forces, the constraint solve and the accelerations at time ``t`` (s)."""
+    system = system.at(t)
     s, p = system.structure, system.params
     q, qd = state
+    deployed = system.active
     ref_pos, ref_vel = environment.reference_orbit(t, p.sun_distance, MU_SUN, p.gravity)
 
     with jax.named_scope("kinematics"):
-        ph, main, aux = nodes(q, s, system.anchor_coeffs)
-        phd, main_d, aux_d = nodes(qd, s, system.anchor_coeffs)
+        ph, main, aux = nodes(q, s, system.anchor_coeffs, deployed)
+        phd, main_d, aux_d = nodes(qd, s, system.anchor_coeffs, deployed)
         frame = hub.frame(ph, system.d)
         omega = hub.angular_velocity(ph, phd, system.d)
         ru, ru_d = main[:, :, -1] - ph[:, :1], main_d[:, :, -1] - phd[:, :1]
         sun_dir = _unit(ref_pos + ph[:, 0])
         n = spin_normal(ru, sun_dir)
-        ru_masses = jnp.full((s.count,), p.remote_unit_mass)
-        w_t = sail_spin_rate(ru, ru_d, ru_masses, n)
+        w_t = sail_spin_rate(ru, ru_d, system.ru_mass, n)
 
     with jax.named_scope("tether_forces"):
         sw = system.smooth_width
-        args = (*ends(main), *ends(main_d), system.l0_main, system.ea_main, p.main_damping, sw)
+        l0_main, ea_main = main_stiffness(system)
+        args = (*ends(main), *ends(main_d), l0_main, ea_main, p.main_damping, sw)
         f_main = chain_forces(*tether.internal_forces(*args))
         tension_main = tether.tension(*args)
         if s.aux:
@@ -163,7 +189,14 @@ def evaluate(t, state, system):
         tidal = p.gravity * tidal_tensor(ref_pos, MU_SUN)
         f_main = f_main + _tidal_nodes(main, system.l0_main, p.main_linear_density, tidal)
         g_ru = environment.relative_gravity(ref_pos, main[:, :, -1], MU_SUN)
-        f_main = f_main.at[:, :, -1].add(p.gravity * p.remote_unit_mass * g_ru)
+        f_main = f_main.at[:, :, -1].add(p.gravity * system.ru_mass * g_ru)
+        if s.deployment:
+            g_reel = environment.relative_gravity(ref_pos, main[:, :, 0], MU_SUN)
+            f_hub = f_hub + (p.gravity * system.reel_mass * g_reel) @ system.anchor_coeffs.T
+            f_main = f_main + growth_flux(main_d, system.l0_main_rate, 0.0, p.main_linear_density, s.main_lumped)
+            if s.aux:
+                rate_a = system.aux_rate_a
+                f_aux = f_aux + growth_flux(aux_d, rate_a, system.l0_aux_rate - rate_a, p.aux_linear_density, s.aux_lumped)
         if s.aux:
             f_aux = f_aux + _tidal_nodes(aux, system.l0_aux, p.aux_linear_density, tidal)
         thrust_nodes = _thrust_nodes(main, ref_pos + ph[:, 0], p)
@@ -185,8 +218,8 @@ def evaluate(t, state, system):
             f_main = f_main.at[:, :, -1].add(f_ru)
 
     with jax.named_scope("constraint_solve"):
-        force = scatter(f_hub, f_main, f_aux, s, system.anchor_coeffs)
-        a0 = force @ system.mass_inv
+        force = scatter(f_hub, f_main, f_aux, s, system.anchor_coeffs, deployed)
+        a0 = mass_solve(system, force)
         jac = hub.constraint_jacobian(ph)
         schur = jnp.einsum("kai,ab,lbi->kl", jac, system.mass_inv_hub[:, :4], jac)
         beta = p.constraint_stabilization
@@ -198,11 +231,16 @@ def evaluate(t, state, system):
         )
         lam = jnp.linalg.solve(schur, rhs)
         accel = a0 - jnp.einsum("kai,k->ia", jac, lam) @ system.mass_inv_hub
+        if s.deployment:  # reeled nodes stay put (their coordinates are unused)
+            m, ne = s.count, s.main_elements
+            keep = jnp.tile(system.node_active[1:], m)
+            accel = accel.at[:, 4 : 4 + m * ne].multiply(keep)
 
     with jax.named_scope("reactions"):
-        _, main_dd, _ = nodes(accel, s, system.anchor_coeffs)
+        _, main_dd, _ = nodes(accel, s, system.anchor_coeffs, deployed)
         inertia = _chain_mass_action(main_dd, system.l0_main, p.main_linear_density, s.main_lumped)
-        anchor_force = f_main[:, :, 0] - inertia[:, :, 0]
+        at_anchor = 1.0 - system.node_active.at[0].set(0.0)  # the anchor and the reeled nodes on it
+        anchor_force = jnp.sum((f_main - inertia) * at_anchor, axis=2)
 
     return Evaluation(
         accel=accel, hub=ph, hub_rate=phd, main=main, main_rate=main_d, aux=aux, aux_rate=aux_d,
@@ -217,13 +255,15 @@ def vector_field(t, state, system):
     return State(state.qd, evaluate(t, state, system).accel)
 
 
-def project(state, system):
+def project(state, system, t=0.0):
     """Project a state back onto the hub constraints (mass-weighted, one Newton step each).
 
     ``dq = -M^-1 J^T S^-1 Phi`` then ``dq' = -M^-1 J^T S^-1 J q'`` with the
     Schur complement ``S = J M^-1 J^T``: this removes the integrator's drift
     (quadratically: 1e-7 -> 1e-14), so the residual stays at round-off.
+    ``t`` (s) matters only for a deploying sail, whose mass changes.
     """
+    system = system.at(t)
     q, qd = state
     minv_hh = system.mass_inv_hub[:, :4]
 

@@ -12,7 +12,7 @@ import optimistix as optx
 from . import tether
 from .constants import MU_SUN
 from .dynamics import State, ends
-from .system import chain_forces, mass_action, nodes, scatter
+from .system import chain_forces, nodes, scatter
 
 
 def body_axes(sail_angle):
@@ -66,22 +66,30 @@ def rigid_velocity(q, omega):
 
 
 def unstretched(system):
-    """The paper's start: straight tethers at nominal length, zero tension, rigid spin."""
+    """The paper's start: straight tethers at nominal length, zero tension, rigid spin.
+
+    Nodes still on a deployment reel sit at their anchor with zero velocity
+    (their coordinates are unused until they are released).
+    """
     q = _radial_positions(system, lambda arc: arc)
-    return State(q, rigid_velocity(q, initial_omega(system)))
+    qd = rigid_velocity(q, initial_omega(system))
+    s = system.structure
+    if s.deployment:
+        qd = qd.at[:, 4 : 4 + s.count * s.main_elements].multiply(jnp.tile(system.node_active[1:], s.count))
+    return State(q, qd)
 
 
 def _tether_forces(q, system):
     """Elastic generalized force (3, n) at rest (no damping, no environment)."""
     s = system.structure
-    ph, main, aux = nodes(q, s, system.anchor_coeffs)
+    ph, main, aux = nodes(q, s, system.anchor_coeffs, system.active)
     sw = system.smooth_width
     rest = lambda c: (*ends(c), *ends(jnp.zeros_like(c)))
     f_main = chain_forces(*tether.internal_forces(*rest(main), system.l0_main, system.ea_main, 0.0, sw))
     f_aux = jnp.zeros_like(aux)
     if s.aux:
         f_aux = chain_forces(*tether.internal_forces(*rest(aux), system.l0_aux, system.ea_aux, 0.0, sw))
-    return scatter(jnp.zeros_like(ph), f_main, f_aux, s, system.anchor_coeffs)
+    return scatter(jnp.zeros_like(ph), f_main, f_aux, s, system.anchor_coeffs, system.active)
 
 
 def equilibrium(system, *, rtol=1e-10, atol=1e-10, max_steps=100):
@@ -136,7 +144,7 @@ def equilibrium(system, *, rtol=1e-10, atol=1e-10, max_steps=100):
         # every coordinate (u, v included) gives the centripetal geometry
         q = jnp.concatenate([hub_pts, free], axis=1)
         perp = q - x_b[:, None] * (x_b @ q)[None, :]
-        centrifugal = w**2 * mass_action(perp, _parts(system))
+        centrifugal = w**2 * system.mass_action(perp)
         r = _tether_forces(q, system) + centrifugal
         return r[:, 4:] / force_scale
 
@@ -148,10 +156,6 @@ def equilibrium(system, *, rtol=1e-10, atol=1e-10, max_steps=100):
 
 def _unit_cols(v):
     return v / jnp.sqrt(jnp.sum(v * v, axis=0, keepdims=True))
-
-
-def _parts(system):
-    return (system.structure, system.params, system.d, system.anchor_coeffs, system.l0_main, system.l0_aux)
 
 
 def start(system, kind):

@@ -9,7 +9,7 @@ import jax.numpy as jnp
 
 from . import environment, hub, tether
 from .constants import MU_SUN
-from .dynamics import _unit, evaluate, tidal_tensor
+from .dynamics import _unit, evaluate, main_stiffness, tidal_tensor
 from .system import _chain_mass_action, chain_node_masses
 
 DIMS = {
@@ -129,11 +129,11 @@ def energy(ev, state, system):
     """Total mechanical energy (J) less the reference orbit's constant part."""
     s, p = system.structure, system.params
     q, qd = state
-    kinetic = 0.5 * jnp.sum(qd * (qd @ system.mass))
+    kinetic = 0.5 * jnp.sum(qd * system.mass_action(qd))
     momentum = qd @ system.first_moments
     sw = system.smooth_width
     strain = jnp.sum(
-        tether.strain_energy(ev.main[:, :, :-1], ev.main[:, :, 1:], system.l0_main, system.ea_main, sw)
+        tether.strain_energy(ev.main[:, :, :-1], ev.main[:, :, 1:], *main_stiffness(system), sw)
     )
     if s.aux:
         strain = strain + jnp.sum(
@@ -142,7 +142,7 @@ def energy(ev, state, system):
     ref = ev.ref_pos
     tidal = tidal_tensor(ref, MU_SUN)
     grav = _chain_potential(ev.main, system.l0_main, p.main_linear_density, tidal)
-    grav = grav + p.remote_unit_mass * jnp.sum(_relative_potential_many(ref, ev.main[:, :, -1]))
+    grav = grav + jnp.sum(system.ru_mass * _relative_potential_many(ref, ev.main[:, :, -1]))
     if s.aux:
         grav = grav + _chain_potential(ev.aux, system.l0_aux, p.aux_linear_density, tidal)
     grav = grav + p.hub_mass * environment.relative_potential(ref, q[:, 0], MU_SUN)
@@ -154,7 +154,7 @@ def energy(ev, state, system):
 def angular_momentum(state, system):
     """Angular momentum (3,) about the system CM: ``sum_ab M_ab q_a x q'_b - m x_cm x v_cm``."""
     q, qd = state
-    h = jnp.sum(jnp.cross(q, qd @ system.mass, axis=0), axis=1)
+    h = jnp.sum(jnp.cross(q, system.mass_action(qd), axis=0), axis=1)
     mtot = jnp.sum(system.first_moments * _point_mask(system))
     x_cm = q @ system.first_moments / mtot
     v_cm = qd @ system.first_moments / mtot
@@ -169,15 +169,16 @@ def _point_mask(system):
 def sail_masses(system):
     """Lumped masses of main (m, Ne+1) and aux (m_aux, Na+1) nodes (kg), RUs included."""
     p = system.params
-    m_main = chain_node_masses(system.l0_main, p.main_linear_density).at[:, -1].add(p.remote_unit_mass)
+    m_main = chain_node_masses(system.l0_main, p.main_linear_density).at[:, -1].add(system.ru_mass)
     m_aux = chain_node_masses(system.l0_aux, p.aux_linear_density)
     return m_main, m_aux
 
 
 def observe(t, state, system):
     """All observables at time ``t`` (s) for ``state``: a dict of arrays (see :data:`DIMS`)."""
-    s, p = system.structure, system.params
     ev = evaluate(t, state, system)
+    system = system.at(t)
+    s, p = system.structure, system.params
     q, qd = state
     a = hub.frame(ev.hub, system.d)
     cm = ev.hub[:, 0]
@@ -197,6 +198,8 @@ def observe(t, state, system):
     dot = r_b[1] * t_b[1] + r_b[2] * t_b[2]
     libration = jnp.arctan(cross / jnp.where(dot == 0, 1.0, dot)) * (dot != 0)
 
+    deployed = system.l0_main[0] > 0
+    root = (jnp.cumsum(deployed) == 1) & deployed  # the element at the anchor
     m_main, m_aux = sail_masses(system)
     rel_main = ev.main - cm[:, None, None]
     first = jnp.sum(rel_main * m_main[None], axis=(1, 2))
@@ -227,7 +230,7 @@ def observe(t, state, system):
         "hub_omega_dot_b": a.T @ omega_dot,
         "hub_spin_rate": omega @ a[:, 0],
         "libration_angle": libration,
-        "tension_main": ev.tension_main[:, 0],
+        "tension_main": jnp.sum(ev.tension_main * root, axis=1),
         "tension_main_max": jnp.max(ev.tension_main, axis=1),
         "tension_aux": jnp.max(ev.tension_aux, axis=1, initial=0.0),
         "anchor_force_b": t_b.T,
@@ -237,10 +240,10 @@ def observe(t, state, system):
         "torque_thrust_b": jnp.cross(r_ct_b - r_cm_b, force_b),
         "torque_tension_b": jnp.sum(jnp.cross(r_b, t_b, axis=0), axis=1),
         "spin_rate": ev.sail_spin_rate,
-        "nutation_angle": jnp.arccos(jnp.clip(a[:, 0] @ n, -1.0, 1.0)),
+        "nutation_angle": jnp.where(jnp.abs(a[:, 0] @ n) < 1.0, jnp.arccos(jnp.where(jnp.abs(a[:, 0] @ n) < 1.0, a[:, 0] @ n, 0.0)), jnp.where(a[:, 0] @ n > 0, 0.0, jnp.pi)),  # gradient-safe at |cos| = 1
         "coning_angle": coning,
         "coning_angle_mean": jnp.mean(coning),
-        "sail_angle": jnp.arccos(jnp.clip(n @ sun_dir, -1.0, 1.0)),
+        "sail_angle": jnp.where(jnp.abs(n @ sun_dir) < 1.0, jnp.arccos(jnp.where(jnp.abs(n @ sun_dir) < 1.0, n @ sun_dir, 0.0)), jnp.where(n @ sun_dir > 0, 0.0, jnp.pi)),  # gradient-safe at |cos| = 1
         "energy": energy(ev, state, system),
         "angular_momentum": angular_momentum(state, system),
         "linear_momentum": qd @ system.first_moments,
@@ -254,5 +257,5 @@ def observe(t, state, system):
         "control_force": jnp.sum(ev.control_force * spin_dir, axis=0),
         "tether_length_main": jnp.sum(system.l0_main, axis=1),
         "tether_length_aux": jnp.sum(system.l0_aux, axis=1),
-        "slack_elements": jnp.sum(ev.tension_main <= 0.0).astype(jnp.float64),
+        "slack_elements": jnp.sum((ev.tension_main <= 0.0) & (system.l0_main > 0)).astype(jnp.float64),
     }

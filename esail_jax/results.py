@@ -57,6 +57,26 @@ def write_dataset(ds, path):
         raise
 
 
+def write_checkpoint(ds, state, t, path):
+    """Write a checkpoint: the results so far, the state ``(q, qd)`` at ``t`` (s), atomically."""
+    q, qd = (np.asarray(x) for x in state)
+    dims = ("state_axis", "coordinate")
+    ckpt = ds.assign(
+        state_q=(dims, q, {"units": "m", "long_name": "generalized coordinates at checkpoint_time"}),
+        state_qd=(dims, qd, {"units": "m/s", "long_name": "their rates at checkpoint_time"}),
+    )
+    ckpt.attrs["checkpoint_time"] = float(t)
+    write_dataset(ckpt, path)
+
+
+def load_checkpoint(path):
+    """Read a checkpoint written by :func:`write_checkpoint` (an ``xarray.Dataset``, loaded)."""
+    with xr.open_dataset(path, engine="h5netcdf") as ds:
+        if "state_q" not in ds or "checkpoint_time" not in ds.attrs:
+            raise ValueError(f"'{path}' is not an esail_jax checkpoint (no state_q / checkpoint_time)")
+        return ds.load()
+
+
 def summary(ds):
     """A short human-readable summary of a run (str)."""
     t = ds["time"].values

@@ -8,6 +8,8 @@ the packaging of saved observables into an ``xarray.Dataset``
 
 import dataclasses
 import math
+import os
+import signal
 import time
 
 import diffrax
@@ -21,7 +23,7 @@ from . import initial
 from .constants import AU
 from .dynamics import State, project, vector_field
 from .observables import observe
-from .system import Params, Structure, assemble
+from .system import Params, Segment, Structure, assemble, element_length
 
 jax.config.update("jax_enable_x64", True)
 
@@ -56,7 +58,7 @@ def projected(solver_cls):
         y1, y_error, dense_info, solver_state, result = solver_cls.step(
             self, terms, t0, t1, y0, args, solver_state, made_jump
         )
-        return project(y1, args), y_error, dense_info, solver_state, result
+        return project(y1, args, t1), y_error, dense_info, solver_state, result
 
     return type(f"Projected{solver_cls.__name__}", (solver_cls,), {"step": step})
 
@@ -77,12 +79,13 @@ class SolverOptions:
 
 
 class Controls(eqx.Module):
-    """Traced integrator numbers: time span, first step and tolerances."""
+    """Traced integrator numbers: time span ``[start, duration]`` (s), first step and tolerances."""
 
     duration: jax.Array
     dt0: jax.Array
     rtol: jax.Array
     atol: jax.Array
+    start: jax.Array = eqx.field(default=0.0, converter=lambda x: jnp.asarray(x, jnp.float64))
 
 
 def model_from_config(cfg):
@@ -99,7 +102,14 @@ def model_from_config(cfg):
         smooth_tension=sol.tension_model == "smooth",
         control_mode=ctl.mode,
         smooth_saturation=ctl.saturation == "smooth",
+        deployment=bool(cfg.deployment.enabled),
     )
+    dep = cfg.deployment
+    if structure.deployment and cfg.initial.state != "unstretched":
+        raise config_mod.ConfigError(
+            f"initial.state = {cfg.initial.state!r} with deployment.enabled = true: a deploying sail "
+            "starts unstretched (initial.state must be 'unstretched')"
+        )
     params = Params(
         hub_mass=hb.mass,
         hub_radius=hb.radius,
@@ -134,6 +144,10 @@ def model_from_config(cfg):
         max_force=ctl.max_force,
         control_start=ctl.start,
         control_stop=math.inf if ctl.stop is None else ctl.stop,
+        deployment_initial_length=dep.initial_length,
+        deployment_final_length=dep.final_length,
+        deployment_speed=dep.speed,
+        deployment_start=dep.start,
         constraint_stabilization=sol.constraint_stabilization,
         smooth_strain_width=sol.smooth_strain_width,
     )
@@ -167,16 +181,9 @@ def _nonfinite(t, y, args, **kwargs):
     return ~jnp.all(jnp.isfinite(y.q)) | ~jnp.all(jnp.isfinite(y.qd))
 
 
-@eqx.filter_jit
-def solve(structure, params, options, controls, ts, y0=None):
-    """Integrate one run; returns ``(observables dict (time, ...), final State, t_end, result, stats)``.
-
-    ``structure`` and ``options`` are static (hashable); ``params``,
-    ``controls``, ``ts`` and ``y0`` are traced, so a new value never recompiles.
-    """
-    system = assemble(structure, params)
-    if y0 is None:
-        y0 = initial.start(system, options.initial_state)
+def _integrate(system, options, controls, ts, y0, t0, t1):
+    """One diffrax solve of ``system`` from ``t0`` to ``t1`` saving observables at ``ts``."""
+    structure, params = system.structure, system.params
     solver = PROJECTED[options.method]()
     if options.adaptive:
         jumps = jnp.stack([params.control_start, jnp.where(jnp.isfinite(params.control_stop), params.control_stop, 0.0)])
@@ -185,18 +192,19 @@ def solve(structure, params, options, controls, ts, y0=None):
         )
     else:
         controller = diffrax.ConstantStepSize()
-    meter = diffrax.TqdmProgressMeter(refresh_steps=1000) if options.progress else diffrax.NoProgressMeter()
+    progress = options.progress and not structure.deployment
+    meter = diffrax.TqdmProgressMeter(refresh_steps=1000) if progress else diffrax.NoProgressMeter()
     saveat = diffrax.SaveAt(
         subs=[
-            diffrax.SubSaveAt(ts=ts, fn=lambda t, y, args: observe(t, y, args)),
+            diffrax.SubSaveAt(ts=ts, fn=lambda t, y, args: observe(t, project(y, args, t), args)),
             diffrax.SubSaveAt(t1=True),
         ]
     )
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(vector_field),
         solver,
-        t0=0.0,
-        t1=controls.duration,
+        t0=t0,
+        t1=t1,
         dt0=controls.dt0,
         y0=y0,
         args=system,
@@ -210,6 +218,111 @@ def solve(structure, params, options, controls, ts, y0=None):
     )
     obs, final = sol.ys
     return obs, State(final.q[0], final.qd[0]), sol.ts[1][0], sol.result, sol.stats
+
+
+@eqx.filter_jit
+def solve(structure, params, options, controls, ts, y0=None):
+    """Integrate one run; returns ``(observables dict (time, ...), final State, t_end, result, stats)``.
+
+    ``structure`` and ``options`` are static (hashable); ``params``,
+    ``controls``, ``ts`` and ``y0`` are traced, so a new value never recompiles.
+    """
+    if structure.deployment:
+        return _solve_deploying(structure, params, options, controls, ts, y0)
+    system = assemble(structure, params)
+    if y0 is None:
+        y0 = initial.start(system, options.initial_state)
+    ts = jnp.clip(ts, controls.start, controls.duration)
+    return _integrate(system, options, controls, ts, y0, controls.start, controls.duration)
+
+
+def deployment_length(params, t):
+    """Deployed main-tether length (m) at time ``t`` (s)."""
+    p = params
+    span = (p.deployment_final_length - p.deployment_initial_length) / p.deployment_speed
+    return p.deployment_initial_length + p.deployment_speed * jnp.clip(t - p.deployment_start, 0.0, span)
+
+
+def deployment_segments(structure, params, duration):
+    """Segment boundaries (K+1,) s and the :class:`Segment` s (stacked, K = Ne + 3) of a deployment.
+
+    Boundaries: the start, each node insertion (when the root element
+    reaches twice the nominal length) and the end of the reel-out; segments
+    that do not occur have zero length.
+    """
+    p, ne = params, structure.main_elements
+    le = element_length(structure, p)
+    start = p.deployment_start
+    stop = start + (p.deployment_final_length - p.deployment_initial_length) / p.deployment_speed
+    first = jnp.clip(jnp.floor(p.deployment_initial_length / le), 1, ne)
+    inserts = start + ((first + 1 + jnp.arange(ne)) * le - p.deployment_initial_length) / p.deployment_speed
+    marks = jnp.concatenate([jnp.zeros(1), jnp.stack([start]), jnp.clip(inserts, start, stop),
+                             jnp.stack([stop, duration])])
+    bounds = jnp.sort(jnp.clip(marks, 0.0, duration))
+    t_a, t_b = bounds[:-1], bounds[1:]
+    mid = 0.5 * (t_a + t_b)
+    rate = jnp.where((mid >= start) & (mid < stop), p.deployment_speed, 0.0)
+    active = jnp.clip(jnp.floor(deployment_length(p, mid) / le + 1e-9), 1, ne).astype(jnp.int32)
+    return bounds, Segment(t_ref=t_a, length=deployment_length(p, t_a), rate=rate, active=active)
+
+
+def _insert_node(state, system, length, new_active):
+    """Release the next node from the reel: split the root element where its last ``l_e`` begins.
+
+    The node takes the position and velocity interpolated along the root
+    chord, which leaves the (linear) position and velocity fields, hence the
+    mass, momentum, angular momentum and kinetic energy, unchanged.
+    """
+    s = system.structure
+    m, ne = s.count, s.main_elements
+    le = element_length(s, system.params)
+    old = new_active - 1
+    frac = (length - old * le) / (length - (old - 1) * le)
+    node = ne - new_active + 1  # 1-based free node index
+    cols = 4 + ne * jnp.arange(m) + node - 1
+
+    def place(q):
+        anchor = q[:, :4] @ system.anchor_coeffs
+        outer = q[:, cols + 1]
+        return q.at[:, cols].set(anchor + frac * (outer - anchor))
+
+    return State(place(state.q), place(state.qd))
+
+
+def _solve_deploying(structure, params, options, controls, ts, y0):
+    """:func:`solve` for a deploying sail: one solve per segment in a ``lax.scan`` (one compile)."""
+    bounds, segments = deployment_segments(structure, params, controls.duration)
+    first = jax.tree.map(lambda x: x[0], segments)
+    system0 = assemble(structure, params, first)
+    if y0 is None:
+        y0 = initial.start(system0, options.initial_state)
+    probe = jax.eval_shape(lambda: _integrate(system0, options, controls, ts, y0, 0.0, controls.duration))
+    obs0 = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), probe[0])
+    stats0 = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), probe[4])
+
+    def segment_step(carry, k):
+        state, t_now, result, obs_acc, stats = carry
+        seg = jax.tree.map(lambda x: x[k], segments)
+        system = assemble(structure, params, seg)
+        ok = result == diffrax.RESULTS.successful
+        t1 = jnp.where(ok, jnp.maximum(bounds[k + 1], t_now), t_now)
+        obs, final, t_end, res, st = _integrate(system, options, controls, jnp.clip(ts, t_now, t1), state, t_now, t1)
+        inside = (ts >= t_now) & (ts <= t1) & ok
+        obs_acc = jax.tree.map(
+            lambda new, old: jnp.where(inside.reshape((-1,) + (1,) * (new.ndim - 1)), new, old), obs, obs_acc
+        )
+        stats = jax.tree.map(lambda a, b: a + b, stats, st)
+        nxt = jax.tree.map(lambda x: x[jnp.minimum(k + 1, bounds.shape[0] - 2)], segments)
+        reached = (t_now < bounds[k + 1]) & (t_end >= bounds[k + 1])  # not a segment an earlier chunk ended
+        grow = ok & reached & (k + 1 < bounds.shape[0] - 1) & (nxt.active > seg.active)
+        inserted = _insert_node(final, system, deployment_length(params, t_end), nxt.active)
+        final = jax.tree.map(lambda a, b: jnp.where(grow, a, b), inserted, final)
+        result = diffrax.RESULTS.where(ok, res, result)
+        return (final, jnp.where(ok, t_end, t_now), result, obs_acc, stats), None
+
+    init = (y0, controls.start, diffrax.RESULTS.successful, obs0, stats0)
+    (final, t_end, result, obs, stats), _ = jax.lax.scan(segment_step, init, jnp.arange(bounds.shape[0] - 1))
+    return obs, final, t_end, result, stats
 
 
 def _status(result, t_end, duration, obs):
@@ -226,53 +339,140 @@ def _status(result, t_end, duration, obs):
     return STATUS_OK, "the run completed"
 
 
-def simulate(cfg=None, *, progress=None, y0=None):
+class _Interrupt:
+    """SIGINT/SIGTERM seen during a run: acted on at the next chunk boundary."""
+
+    signal = None
+
+    @classmethod
+    def handler(cls, signum, frame):
+        cls.signal = signal.Signals(signum).name
+
+
+def _chunk_ends(start, duration, interval):
+    """Chunk end times (s) from ``start``: every ``interval`` (None: one chunk), and ``duration``."""
+    if interval is None:
+        return [duration]
+    n = int(math.floor((duration - start) / interval * (1 + 1e-12)))
+    ends = [start + (k + 1) * interval for k in range(n)]
+    if not ends or duration - ends[-1] > 1e-9 * max(duration, 1.0):
+        ends.append(duration)
+    return [min(e, duration) for e in ends]
+
+
+def simulate(cfg=None, *, progress=None, y0=None, checkpoint=None, resume_from=None, handle_signals=False,
+             stop_at=None):
     """Run one E-sail simulation and return its observables as an ``xarray.Dataset``.
 
     Arguments:
         cfg: a :class:`esail_jax.Config` (default: the paper's case).
         progress: show a progress bar (default: ``output.progress``).
-        y0: optional initial :class:`State` (for example a resumed run's).
+        y0: optional initial :class:`State`.
+        checkpoint: path of a checkpoint file rewritten (atomically) after every
+            ``output.checkpoint_interval`` simulated seconds and on a failure or
+            interruption; removed when the run completes.
+        resume_from: a checkpoint Dataset (:func:`load_checkpoint`) to continue.
+        handle_signals: turn SIGINT/SIGTERM into a clean stop at the next
+            checkpoint (status ``interrupted``) instead of an exception.
+        stop_at: stop (status ``interrupted``) at the first chunk end at or after this time (s).
+
+    The run is integrated in chunks of ``output.checkpoint_interval`` (one
+    chunk when unset), each a call of the same compiled :func:`solve`; a
+    resumed run repeats exactly the chunks of an uninterrupted one, so its
+    result is identical.
 
     Returns:
         An ``xarray.Dataset`` (see :mod:`esail_jax.results`); ``attrs["status"]``
-        is ``"ok"`` or the failure (``max_steps``, ``nonfinite``, ``failed``)
-        and ``attrs["message"]`` says what and when. A failed run keeps the
-        saved times it reached.
+        is ``"ok"`` or the failure (``max_steps``, ``nonfinite``, ``failed``,
+        ``interrupted``) and ``attrs["message"]`` says what and when. A failed
+        run keeps the saved times it reached.
     """
-    from .results import to_dataset
+    from .results import write_checkpoint
 
     cfg = config_mod.default_config() if cfg is None else cfg
     structure, params, options, controls, ts = model_from_config(cfg)
     if progress is not None:
         options = dataclasses.replace(options, progress=bool(progress))
+    duration = float(controls.duration)
+    pieces, t_now, stats_sum, wall0 = [], 0.0, np.zeros(3, np.int64), 0.0
+    if resume_from is not None:
+        t_now = float(resume_from.attrs["checkpoint_time"])
+        y0 = State(jnp.asarray(resume_from["state_q"].values), jnp.asarray(resume_from["state_qd"].values))
+        old = resume_from.drop_vars(["state_q", "state_qd"])
+        pieces.append((old.time.values, {k: old[k].values for k in old.data_vars}))
+        stats_sum += [int(resume_from.attrs[k]) for k in ("num_steps", "num_accepted_steps", "num_rejected_steps")]
+        wall0 = float(resume_from.attrs.get("wall_time", 0.0))
+    previous = {}
+    if handle_signals:
+        _Interrupt.signal = None
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            previous[sig] = signal.signal(sig, _Interrupt.handler)
     start = time.perf_counter()
-    obs, final, t_end, result, stats = solve(structure, params, options, controls, jnp.asarray(ts), y0)
-    obs = jax.tree.map(np.asarray, obs)
-    wall = time.perf_counter() - start
-    t_end = float(t_end)
-    keep = ts <= t_end * (1 + 1e-12) + 1e-12
-    obs = {k: v[keep] for k, v in obs.items()}
-    status, message = _status(result, t_end, float(controls.duration), obs)
-    finite = np.ones(int(keep.sum()), bool)
-    for v in obs.values():
-        finite &= np.all(np.isfinite(v.reshape(v.shape[0], -1)), axis=1)
-    if not finite.all():
-        cut = int(np.argmin(finite))
-        obs = {k: v[:cut] for k, v in obs.items()}
-        ts_kept = ts[keep][:cut]
-    else:
-        ts_kept = ts[keep]
+    status, message = STATUS_OK, "the run completed"
+    ts_dev = jnp.asarray(ts)
+    try:
+        for t1 in _chunk_ends(t_now, duration, cfg.output.checkpoint_interval):
+            chunk = eqx.tree_at(lambda c: (c.start, c.duration), controls,
+                                (jnp.asarray(t_now, jnp.float64), jnp.asarray(t1, jnp.float64)))
+            obs, final, t_end, result, stats = solve(structure, params, options, chunk, ts_dev, y0)
+            obs = jax.tree.map(np.asarray, obs)
+            stats_sum += [int(stats[k]) for k in ("num_steps", "num_accepted_steps", "num_rejected_steps")]
+            t_end = float(t_end)
+            lo = ts > t_now * (1 + 1e-12) + 1e-12 if pieces else ts >= t_now - 1e-12
+            keep = lo & (ts <= t_end * (1 + 1e-12) + 1e-12)
+            piece = {k: v[keep] for k, v in obs.items()}
+            status, message = _status(result, t_end, duration, piece)
+            finite = np.ones(int(keep.sum()), bool)
+            for v in piece.values():
+                finite &= np.all(np.isfinite(v.reshape(v.shape[0], -1)), axis=1)
+            cut = int(np.argmin(finite)) if not finite.all() else int(keep.sum())
+            pieces.append((ts[keep][:cut], {k: v[:cut] for k, v in piece.items()}))
+            y0, t_now = final, t_end
+            if status == STATUS_OK and (_Interrupt.signal or (stop_at is not None and t_now >= stop_at - 1e-9)):
+                if t_now < duration * (1 - 1e-12):
+                    why = f"interrupted by {_Interrupt.signal}" if _Interrupt.signal else "stopped as asked"
+                    status, message = "interrupted", f"{why} at t = {t_now:.6g} s"
+            done = status != STATUS_OK or t_now >= duration * (1 - 1e-12)
+            resumable = status in (STATUS_OK, "interrupted", "max_steps")
+            if checkpoint is not None and resumable and (status != STATUS_OK or not done):
+                ds = _assemble_dataset(pieces, structure, cfg, status, message, t_now, stats_sum,
+                                       wall0 + time.perf_counter() - start)
+                write_checkpoint(ds, y0, t_now, checkpoint)
+            if status != STATUS_OK:
+                break
+    finally:
+        for sig, old_handler in previous.items():
+            signal.signal(sig, old_handler)
+    if checkpoint is not None and status == STATUS_OK and os.path.exists(checkpoint):
+        os.remove(checkpoint)
+    return _assemble_dataset(pieces, structure, cfg, status, message, t_now, stats_sum,
+                             wall0 + time.perf_counter() - start)
+
+
+def _assemble_dataset(pieces, structure, cfg, status, message, t_end, stats, wall):
+    from .results import to_dataset
+
+    times = np.concatenate([p[0] for p in pieces])
+    obs = {k: np.concatenate([p[1][k] for p in pieces]) for k in pieces[-1][1]}
     info = {
         "status": status,
         "message": message,
         "t_end": t_end,
-        "num_steps": int(stats["num_steps"]),
-        "num_accepted_steps": int(stats["num_accepted_steps"]),
-        "num_rejected_steps": int(stats["num_rejected_steps"]),
+        "num_steps": int(stats[0]),
+        "num_accepted_steps": int(stats[1]),
+        "num_rejected_steps": int(stats[2]),
         "wall_time": wall,
     }
-    return to_dataset(ts_kept, obs, structure, cfg, info)
+    return to_dataset(times, obs, structure, cfg, info)
+
+
+def resume(path, *, progress=None, checkpoint=None, handle_signals=False):
+    """Continue the run saved in checkpoint ``path``; returns the whole run's Dataset."""
+    from .results import load_checkpoint
+
+    ckpt = load_checkpoint(path)
+    cfg = config_mod.load_config_text(ckpt.attrs["config"])
+    return simulate(cfg, progress=progress, resume_from=ckpt, checkpoint=checkpoint, handle_signals=handle_signals)
 
 
 def final_state(cfg):

@@ -41,6 +41,7 @@ class Structure:
     smooth_tension: bool = False
     control_mode: str = "none"
     smooth_saturation: bool = False
+    deployment: bool = False
 
     @property
     def aux_count(self):
@@ -93,6 +94,10 @@ class Params(eqx.Module):
     max_force: jax.Array = eqx.field(converter=_array, default=0.01)
     control_start: jax.Array = eqx.field(converter=_array, default=0.0)
     control_stop: jax.Array = eqx.field(converter=_array, default=jnp.inf)
+    deployment_initial_length: jax.Array = eqx.field(converter=_array, default=1000.0)
+    deployment_final_length: jax.Array = eqx.field(converter=_array, default=10_000.0)
+    deployment_speed: jax.Array = eqx.field(converter=_array, default=0.5)
+    deployment_start: jax.Array = eqx.field(converter=_array, default=0.0)
     constraint_stabilization: jax.Array = eqx.field(converter=_array, default=1.0)
     smooth_strain_width: jax.Array = eqx.field(converter=_array, default=1e-7)
 
@@ -106,11 +111,23 @@ class System(eqx.Module):
     anchor_coeffs: jax.Array  # (4, m) NCF coefficients of the anchors
     l0_main: jax.Array  # (m, Ne) unstretched element lengths (m)
     l0_aux: jax.Array  # (m_aux, Na)
-    mass: jax.Array  # (n, n) constant reduced scalar mass matrix (kg)
-    mass_inv: jax.Array  # (n, n)
-    mass_inv_hub: jax.Array  # (4, n) rows of mass_inv for the hub points
+    mass_inv: jax.Array  # (n, n) inverse of the reduced mass matrix (1/kg); deployment: basis V
+    mass_inv_hub: jax.Array  # (4, n) its rows for the hub points
     first_moments: jax.Array  # (n,) integral of each coordinate's shape function (kg)
     inertia_b: jax.Array  # (3, 3) hub inertia in body axes
+    ru_mass: jax.Array  # (m,) remote-unit masses (kg), with any stowed aux tether
+    reel_mass: jax.Array  # (m,) undeployed main tether on the reel at each anchor (kg)
+    node_active: jax.Array  # (Ne+1,) 1 for deployed main nodes (the anchor included), 0 on the reel
+    # deployment only (zeros otherwise): everything above is linear in time
+    # within a segment, M(t) = M0 + (t - t_ref) M1 = V^-T (I + tau diag(mass_rates)) V^-1
+    t_ref: jax.Array  # () s
+    tau: jax.Array  # () s, time since t_ref of this snapshot
+    l0_main_rate: jax.Array  # (m, Ne) m/s
+    l0_aux_rate: jax.Array  # (m_aux, Na) m/s
+    aux_rate_a: jax.Array  # (m_aux, Na) m/s of l0_aux_rate entering at the element's first end
+    ru_mass_rate: jax.Array  # (m,) kg/s
+    reel_mass_rate: jax.Array  # (m,) kg/s
+    mass_rates: jax.Array  # (n,) 1/s, generalized eigenvalues of (M1, M0)
 
     @property
     def ea_main(self):
@@ -124,6 +141,43 @@ class System(eqx.Module):
         p = self.params
         return p.aux_youngs_modulus * jnp.pi * p.aux_radius**2
 
+    def mass_action(self, q):
+        """``M @ q`` (k, n), element by element (O(n))."""
+        return mass_action(q, self.mass_parts())
+
+    def mass_parts(self):
+        """What :func:`mass_action` needs: ``(structure, params, d, anchors, l0_main, l0_aux, ru, reel, active)``."""
+        return (self.structure, self.params, self.d, self.anchor_coeffs, self.l0_main, self.l0_aux,
+                self.ru_mass, self.reel_mass, self.node_active)
+
+    @property
+    def active(self):
+        """Node mask (Ne+1,) for :func:`nodes` and :func:`scatter`, or None without deployment."""
+        return self.node_active if self.structure.deployment else None
+
+    def at(self, t):
+        """The system at time ``t`` (s): lengths, masses and mass solve of a deploying sail.
+
+        Without deployment nothing depends on time and ``self`` is returned.
+        """
+        if not self.structure.deployment:
+            return self
+        tau = t - self.t_ref
+        scale = 1.0 / (1.0 + tau * self.mass_rates)
+        snap = eqx.tree_at(
+            lambda x: (x.tau, x.l0_main, x.l0_aux, x.ru_mass, x.reel_mass, x.mass_inv_hub),
+            self,
+            (
+                tau,
+                self.l0_main + tau * self.l0_main_rate,
+                self.l0_aux + tau * self.l0_aux_rate,
+                self.ru_mass + tau * self.ru_mass_rate,
+                self.reel_mass + tau * self.reel_mass_rate,
+                (self.mass_inv[:4] * scale) @ self.mass_inv.T,
+            ),
+        )
+        return eqx.tree_at(lambda x: x.first_moments, snap, _first_moments(snap.mass_parts()))
+
     @property
     def smooth_width(self):
         """Strain width of the smooth tension switch, or None for the hard one."""
@@ -135,10 +189,12 @@ class System(eqx.Module):
 # --------------------------------------------------------------------------
 
 
-def nodes(q, structure, anchor_coeffs):
+def nodes(q, structure, anchor_coeffs, active=None):
     """Split coordinates ``q`` (k, n) into hub (k, 4), main (k, m, Ne+1), aux (k, m_aux, Na+1).
 
     Works for positions, velocities and accelerations alike (the map is linear).
+    ``active`` (Ne+1,) marks deployed main nodes; the others are on the reel,
+    at the anchor (their coordinates are unused).
     """
     s = structure
     m, ne, na = s.count, s.main_elements, s.aux_elements
@@ -146,6 +202,8 @@ def nodes(q, structure, anchor_coeffs):
     p = q[:, :4]
     anchors = p @ anchor_coeffs
     free = q[:, 4 : 4 + m * ne].reshape(k, m, ne)
+    if active is not None:
+        free = jnp.where(active[1:] > 0, free, anchors[:, :, None])
     main = jnp.concatenate([anchors[:, :, None], free], axis=2)
     if not s.aux:
         return p, main, jnp.zeros((k, 0, na + 1), q.dtype)
@@ -155,16 +213,22 @@ def nodes(q, structure, anchor_coeffs):
     return p, main, aux
 
 
-def scatter(f_hub, f_main, f_aux, structure, anchor_coeffs):
+def scatter(f_hub, f_main, f_aux, structure, anchor_coeffs, active=None):
     """Generalized force (k, n) from nodal forces on hub points, main and aux nodes.
 
     The transpose of :func:`nodes`: anchor forces reach the hub through the
-    anchor coefficients, aux end forces reach the remote-unit nodes.
+    anchor coefficients (with those on reeled nodes), aux end forces reach
+    the remote-unit nodes.
     """
     s = structure
     k = f_hub.shape[0]
-    hub_part = f_hub + f_main[:, :, 0] @ anchor_coeffs.T
-    main_free = f_main[:, :, 1:]
+    if active is None:
+        at_anchor = f_main[:, :, 0]
+        main_free = f_main[:, :, 1:]
+    else:
+        at_anchor = f_main[:, :, 0] + jnp.sum(f_main[:, :, 1:] * (1.0 - active[1:]), axis=2)
+        main_free = f_main[:, :, 1:] * active[1:]
+    hub_part = f_hub + at_anchor @ anchor_coeffs.T
     if not s.aux:
         return jnp.concatenate([hub_part, main_free.reshape(k, -1)], axis=1)
     tips = f_aux[:, :, 0] + jnp.roll(f_aux[:, :, -1], 1, axis=1)
@@ -189,18 +253,39 @@ def _chain_mass_action(x, l0, rho, lumped):
     return chain_forces(fa, fb)
 
 
-def mass_action(q, system_parts):
-    """Kinetic-energy bilinear form: ``M @ q`` (k, n) assembled element by element."""
-    s, p, d, anchor_coeffs, l0_main, l0_aux = system_parts
-    ph, main, aux = nodes(q, s, anchor_coeffs)
-    f_hub = ph @ hub.mass_matrix(p.hub_mass, p.hub_radius, p.hub_height, d)
+def mass_action(q, parts, hub_mass=None, dummy=True):
+    """Kinetic-energy bilinear form: ``M @ q`` (k, n) assembled element by element.
+
+    ``parts`` as :meth:`System.mass_parts`; the reel is a point mass at each
+    anchor, and reeled nodes get a unit dummy mass (zero force keeps them still).
+    ``hub_mass`` overrides the hub's (0 with rates for lengths and masses
+    gives the time derivative of ``M``); ``dummy=False`` leaves reeled nodes massless.
+    """
+    s, p, d, anchor_coeffs, l0_main, l0_aux, ru_mass, reel_mass, node_active = parts
+    active = node_active if s.deployment else None
+    ph, main, aux = nodes(q, s, anchor_coeffs, active)
+    f_hub = ph @ hub.mass_matrix(p.hub_mass if hub_mass is None else hub_mass, p.hub_radius, p.hub_height, d)
     f_main = _chain_mass_action(main, l0_main, p.main_linear_density, s.main_lumped)
-    f_main = f_main.at[:, :, -1].add(p.remote_unit_mass * main[:, :, -1])
+    f_main = f_main.at[:, :, -1].add(ru_mass * main[:, :, -1])
     if s.aux:
         f_aux = _chain_mass_action(aux, l0_aux, p.aux_linear_density, s.aux_lumped)
     else:
         f_aux = jnp.zeros_like(aux)
-    return scatter(f_hub, f_main, f_aux, s, anchor_coeffs)
+    if active is None:
+        return scatter(f_hub, f_main, f_aux, s, anchor_coeffs)
+    f_main = f_main.at[:, :, 0].add(reel_mass * main[:, :, 0])
+    out = scatter(f_hub, f_main, f_aux, s, anchor_coeffs, active)
+    k, m, ne = q.shape[0], s.count, s.main_elements
+    if not dummy:
+        return out
+    reeled = q[:, 4 : 4 + m * ne].reshape(k, m, ne) * (1.0 - active[1:])
+    return out.at[:, 4 : 4 + m * ne].add(reeled.reshape(k, -1))
+
+
+def _first_moments(parts):
+    """First moments (n,) kg: ``M`` applied to a unit translation of every position coordinate."""
+    n = parts[0].n_points
+    return mass_action(jnp.ones((1, n)).at[0, 2:4].set(0.0), parts, dummy=False)[0]
 
 
 def chain_node_masses(l0, rho):
@@ -219,26 +304,123 @@ def anchor_coefficients(params, structure, d):
     )
 
 
-def assemble(structure, params):
-    """Derive the :class:`System` (mass matrix factored once) from structure and parameters."""
+def mass_solve(system, f):
+    """``M^-1 f`` (k, n) with the inverse factored once per solve (per segment when deploying).
+
+    A static condensation onto the hub and remote units (chain-by-chain
+    interior solves) was measured slower below ~40 elements per tether on
+    XLA:CPU (12 x 10: 14 us against 4.6 us for the dense product) and only
+    1.8x faster at 12 x 40, so the dense product is kept.
+    """
+    if system.structure.deployment:
+        return ((f @ system.mass_inv) / (1.0 + system.tau * system.mass_rates)) @ system.mass_inv.T
+    return f @ system.mass_inv
+
+
+def dense_mass(system):
+    """The reduced mass matrix (n, n) kg, assembled densely (for tests and diagnostics)."""
+    return system.mass_action(jnp.eye(system.structure.n_points))
+
+
+class Segment(eqx.Module):
+    """A stretch of a deployment with a fixed number of deployed elements.
+
+    ``t_ref`` (s) its start, ``length`` (m) the main-tether length then,
+    ``rate`` (m/s) its growth, ``active`` the deployed elements per tether.
+    """
+
+    t_ref: jax.Array
+    length: jax.Array
+    rate: jax.Array
+    active: jax.Array
+
+
+def element_length(structure, params):
+    """Nominal element length (m) of a deploying tether: final length / capacity."""
+    return params.deployment_final_length / structure.main_elements
+
+
+def deployed_chain(structure, params, length, active):
+    """Element rest lengths (m, Ne) and node mask (Ne+1,) of ``active`` deployed elements.
+
+    The deployed elements are the outer ``active`` ones; the root element (next
+    to the anchor) takes the rest, ``length - (active - 1) l_e``, in
+    ``[l_e, 2 l_e)`` so that it is never stiffer than a full one.
+    """
+    ne = structure.main_elements
+    le = element_length(structure, params)
+    e = jnp.arange(ne)
+    root = ne - active
+    l0 = jnp.where(e > root, le, jnp.where(e == root, length - (active - 1) * le, 0.0))
+    node_active = jnp.concatenate([jnp.ones(1), (jnp.arange(1, ne + 1) > root).astype(l0.dtype)])
+    return jnp.broadcast_to(l0, (structure.count, ne)), node_active
+
+
+def chord(structure, params, length):
+    """RU-to-RU chord (m) of main tethers of ``length``: ``2 (r + L) sin(pi / m)``."""
+    return 2.0 * (params.hub_radius + length) * jnp.sin(jnp.pi / structure.count)
+
+
+def assemble(structure, params, segment=None):
+    """Derive the :class:`System` (mass matrix factored once) from structure and parameters.
+
+    A deploying structure takes the :class:`Segment` it is assembled for: its
+    mass matrix is linear in time, ``M0 + tau M1``, and is diagonalised once
+    by the generalized eigenproblem ``M1 v = lambda M0 v`` (``V^T M0 V = I``),
+    so that ``M(tau)^-1 = V diag(1 / (1 + tau lambda)) V^T`` at any time.
+    """
     s, p = structure, params
     d = p.hub_height
+    m, n = s.count, s.n_points
     coeffs = anchor_coefficients(p, s, d)
-    l0_main = jnp.full((s.count, s.main_elements), p.main_length / s.main_elements)
-    l0_aux = jnp.full((s.aux_count, s.aux_elements), p.aux_length / s.aux_elements)
-    parts = (s, p, d, coeffs, l0_main, l0_aux)
-    eye = jnp.eye(s.n_points)
+    zeros_m = jnp.zeros(m)
+    if s.deployment:
+        l0_main, node_active = deployed_chain(s, p, segment.length, segment.active)
+        root = (jnp.arange(s.main_elements) == s.main_elements - segment.active)
+        l0_main_rate = jnp.broadcast_to(root * segment.rate, l0_main.shape)
+        sin = jnp.sin(jnp.pi / m)
+        # aux tether leaves the reels in the RUs: its two end elements grow by half the chord's growth
+        na = s.aux_elements
+        at_a, at_b = 0.5 * (jnp.arange(na) == 0), 0.5 * (jnp.arange(na) == na - 1)
+        grown = chord(s, p, segment.length) - chord(s, p, p.deployment_initial_length)
+        shape = (s.aux_count, na)
+        l0_aux = jnp.broadcast_to(chord(s, p, p.deployment_initial_length) / na + grown * (at_a + at_b), shape)
+        aux_rate_a = jnp.broadcast_to(2.0 * sin * segment.rate * at_a, shape)
+        l0_aux_rate = jnp.broadcast_to(2.0 * sin * segment.rate * (at_a + at_b), shape)
+        stowed = p.aux_linear_density * (chord(s, p, p.deployment_final_length) - chord(s, p, segment.length))
+        ru_mass = zeros_m + p.remote_unit_mass + (stowed if s.aux else 0.0)
+        ru_mass_rate = zeros_m - (p.aux_linear_density * 2.0 * sin * segment.rate if s.aux else 0.0)
+        reel_mass = zeros_m + p.main_linear_density * (p.deployment_final_length - segment.length)
+        reel_mass_rate = zeros_m - p.main_linear_density * segment.rate
+        t_ref = segment.t_ref
+    else:
+        l0_main = jnp.full((m, s.main_elements), p.main_length / s.main_elements)
+        l0_aux = jnp.full((s.aux_count, s.aux_elements), p.aux_length / s.aux_elements)
+        node_active = jnp.ones(s.main_elements + 1)
+        l0_main_rate, l0_aux_rate = jnp.zeros_like(l0_main), jnp.zeros_like(l0_aux)
+        aux_rate_a = l0_aux_rate
+        ru_mass, reel_mass = zeros_m + p.remote_unit_mass, zeros_m
+        ru_mass_rate, reel_mass_rate = zeros_m, zeros_m
+        t_ref = jnp.zeros(())
+    parts = (s, p, d, coeffs, l0_main, l0_aux, ru_mass, reel_mass, node_active)
+    eye = jnp.eye(n)
     mass = mass_action(eye, parts)
     mass = 0.5 * (mass + mass.T)
-    chol = jax.scipy.linalg.cho_factor(mass)
-    mass_inv = jax.scipy.linalg.cho_solve(chol, eye)
-    mass_inv = 0.5 * (mass_inv + mass_inv.T)
-    m_main = chain_node_masses(l0_main, p.main_linear_density)
-    m_main = m_main.at[:, -1].add(p.remote_unit_mass)
-    m_aux = chain_node_masses(l0_aux, p.aux_linear_density)
-    moments = scatter(
-        hub.first_moments(p.hub_mass)[None, :], m_main[None], m_aux[None], s, coeffs
-    )[0]
+    if s.deployment:
+        rate_parts = (s, p, d, coeffs, l0_main_rate, l0_aux_rate, ru_mass_rate, reel_mass_rate, node_active)
+        rate = mass_action(eye, rate_parts, hub_mass=0.0, dummy=False)
+        rate = 0.5 * (rate + rate.T)
+        chol = jnp.linalg.cholesky(mass)
+        half = jax.scipy.linalg.solve_triangular(chol, rate, lower=True)
+        reduced = jax.scipy.linalg.solve_triangular(chol, half.T, lower=True)
+        mass_rates, vecs = jnp.linalg.eigh(0.5 * (reduced + reduced.T))
+        mass_inv = jax.scipy.linalg.solve_triangular(chol.T, vecs, lower=False)  # the basis V
+        mass_inv_hub = mass_inv[:4] @ mass_inv.T
+    else:
+        mass_inv = jax.scipy.linalg.cho_solve(jax.scipy.linalg.cho_factor(mass), eye)
+        mass_inv = 0.5 * (mass_inv + mass_inv.T)
+        mass_inv_hub = mass_inv[:4]
+        mass_rates = jnp.zeros(n)
     return System(
         structure=s,
         params=p,
@@ -246,9 +428,19 @@ def assemble(structure, params):
         anchor_coeffs=coeffs,
         l0_main=l0_main,
         l0_aux=l0_aux,
-        mass=mass,
         mass_inv=mass_inv,
-        mass_inv_hub=mass_inv[:4],
-        first_moments=moments,
+        mass_inv_hub=mass_inv_hub,
+        first_moments=_first_moments(parts),
         inertia_b=hub.inertia_body(p.hub_mass, p.hub_radius, p.hub_height),
+        ru_mass=ru_mass,
+        reel_mass=reel_mass,
+        node_active=node_active,
+        t_ref=t_ref,
+        tau=jnp.zeros(()),
+        l0_main_rate=l0_main_rate,
+        l0_aux_rate=l0_aux_rate,
+        aux_rate_a=aux_rate_a,
+        ru_mass_rate=ru_mass_rate,
+        reel_mass_rate=reel_mass_rate,
+        mass_rates=mass_rates,
     )

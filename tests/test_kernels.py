@@ -733,7 +733,8 @@ def assembled():
 
 def test_assembled_mass_matrix_spd(assembled):
     s, p, sysm = assembled
-    mass = np.asarray(sysm.mass)
+    mass = np.asarray(system.dense_mass(sysm))
+    mass = 0.5 * (mass + mass.T)
     n = s.n_points
     assert mass.shape == (n, n)
     # the raw element-by-element assembly (before symmetrisation) is symmetric:
@@ -744,8 +745,24 @@ def test_assembled_mass_matrix_spd(assembled):
     ev = np.linalg.eigvalsh(mass)
     # smallest node mass ~rho l0 / 6 ~ 6e-3 kg >> round-off 1e-16 * 1e3 kg
     assert ev.min() > 1e-3
-    # the stored inverse is the inverse (condition ~1e6: 1e-9)
-    np.testing.assert_allclose(np.asarray(sysm.mass_inv) @ mass, np.eye(n), atol=1e-9)
+    # the stored hub rows are those of the inverse (condition ~1e6: 1e-9)
+    np.testing.assert_allclose(np.asarray(sysm.mass_inv_hub) @ mass, np.eye(n)[:4], atol=1e-9)
+
+
+@pytest.mark.parametrize(
+    "structure",
+    [Structure(count=4, main_elements=3, aux_elements=2), Structure(count=3, main_elements=1, aux_elements=1),
+     Structure(count=5, main_elements=6, aux=False), Structure(count=4, main_elements=4, aux_elements=3,
+     main_lumped=True, aux_lumped=True), Structure(count=6, main_elements=2, aux_elements=4, main_lumped=True)],
+)
+def test_condensed_mass_solve_matches_dense(structure):
+    """The static-condensation solve equals the dense solve (condition ~1e6: 1e-9 relative)."""
+    sysm = _assemble(structure, Params())
+    mass = np.asarray(system.dense_mass(sysm))
+    f = np.random.default_rng(0).normal(size=(3, structure.n_points))
+    x = np.asarray(system.mass_solve(sysm, jnp.asarray(f)))
+    expected = np.linalg.solve(mass, f.T).T
+    np.testing.assert_allclose(x, expected, rtol=0, atol=1e-9 * np.abs(expected).max())
 
 
 def test_assembled_total_mass(assembled):
@@ -760,7 +777,7 @@ def test_assembled_total_mass(assembled):
     assert abs(moments[pos].sum() - expected) < 1e-13 * expected
     # independent route: a rigid translation c has kinetic energy 1/2 M_tot |c|^2,
     # i.e. the position-coordinate block of the mass matrix sums to M_tot
-    mass = np.asarray(sysm.mass)
+    mass = np.asarray(system.dense_mass(sysm))
     assert abs(mass[np.ix_(pos, pos)].sum() - expected) < 1e-12 * expected
     # the first moments are the row sums of that block (CM of a translated system)
     np.testing.assert_allclose(mass[:, pos].sum(axis=1), moments, rtol=0, atol=1e-12 * expected)

@@ -1,0 +1,159 @@
+"""Tether deployment (MODEL.md section 8): conservation, node insertion, spin-down H / J(L).
+
+One small deploying sail (4 tethers of capacity 3 elements, 100 m -> 300 m at
+1 m/s, aux ring of 2 elements, gravity and thrust off, no control) compiled
+once. Reel-out starts at 5 s, releases one node at 105 s and ends at 205 s.
+"""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import esail_jax as es
+from esail_jax import dynamics, initial, observables
+from esail_jax.dynamics import State
+from esail_jax.simulate import _insert_node, deployment_length, deployment_segments, model_from_config
+from esail_jax.system import assemble
+
+L0, L1, SPEED, START, DURATION = 100.0, 300.0, 1.0, 5.0, 215.0
+
+
+def _config(**extra):
+    return es.default_config().replace(**{
+        "main_tether.count": 4, "main_tether.elements": 3, "aux_tether.elements": 2,
+        "hub.mass": 50.0, "hub.spin_rate": 0.1,
+        "deployment.enabled": True, "deployment.initial_length": L0, "deployment.final_length": L1,
+        "deployment.speed": SPEED, "deployment.start": START,
+        "environment.gravity": False, "environment.thrust": False,
+        "output.duration": DURATION, "output.save_interval": 5.0, "output.progress": False,
+        "solver.rtol": 1e-9, "solver.atol": 1e-9, **extra,
+    })
+
+
+@pytest.fixture(scope="module")
+def run():
+    return es.simulate(_config())
+
+
+@pytest.fixture(scope="module")
+def model():
+    structure, params, *_ = model_from_config(_config())
+    bounds, segments = deployment_segments(structure, params, jnp.asarray(DURATION))
+    return structure, params, np.asarray(bounds), segments
+
+
+def _segment(segments, k):
+    return jax.tree.map(lambda x: x[k], segments)
+
+
+def test_segments_and_lengths(model, run):
+    structure, params, bounds, segments = model
+    # start, insertion at 200 m (t = 105 s), end at 300 m (t = 205 s), zero-length padding
+    for t in (START, 105.0, 205.0, DURATION):
+        assert np.min(np.abs(bounds - t)) < 1e-9
+    assert list(np.asarray(segments.active)[np.diff(bounds) > 0]) == [1, 1, 2, 3]
+    t = run.time.values
+    expected = L0 + SPEED * np.clip(t - START, 0.0, (L1 - L0) / SPEED)
+    # the saved rest lengths are sums of a few exact float64 terms
+    np.testing.assert_allclose(run.tether_length_main.values, expected[:, None] + 0 * run.tether_length_main.values,
+                               rtol=1e-12)
+    chord = 2.0 * (1.0 + expected) * np.sin(np.pi / 4)
+    np.testing.assert_allclose(run.tether_length_aux.values[:, 0], chord, rtol=1e-12)
+
+
+def _deployed(system, x):
+    """``x`` (3, n) with the columns of reeled nodes (unused dummies) zeroed."""
+    s = system.structure
+    keep = jnp.tile(system.node_active[1:], s.count)
+    return x.at[:, 4 : 4 + s.count * s.main_elements].multiply(keep)
+
+
+def _perturbed_state(system):
+    """A generic state: the unstretched start stretched 0.1% with a velocity disturbance."""
+    y = initial.unstretched(system)
+    bump = 1e-3 * jnp.sin(jnp.arange(y.qd.size).reshape(y.qd.shape))
+    return State(y.q.at[:, 4:].multiply(1.001), _deployed(system, y.qd + bump.at[:, :4].set(0.0)))
+
+
+@pytest.mark.parametrize("k", [1, 2])
+def test_equations_conserve_mass_momentum_angular_momentum(model, k):
+    """d/dt of mass, momentum and angular momentum along the vector field vanish (exactly).
+
+    With no external force, ``d/dt (M q')`` must equal the momentum the reel
+    hands over; the time derivative includes the changing mass. Round-off of
+    terms ~|H| / 1 s: 1e-10 relative.
+    """
+    structure, params, _, segments = model
+    system = assemble(structure, params, _segment(segments, k))
+    y = _perturbed_state(system)
+    t = float(segments.t_ref[k]) + 7.0
+    field = dynamics.vector_field(t, y, system)
+
+    def mass(t, y):
+        return jnp.sum(system.at(t).first_moments * observables._point_mask(system))
+
+    def momentum(t, y):
+        return y.qd @ system.at(t).first_moments
+
+    def ang(t, y):
+        return observables.angular_momentum(y, system.at(t))
+
+    h0 = ang(t, y)
+    for fn, scale in ((mass, mass(t, y)), (momentum, 1.0), (ang, jnp.linalg.norm(h0))):
+        _, rate = jax.jvp(fn, (t, y), (1.0, field))
+        assert float(jnp.max(jnp.abs(rate))) < 1e-10 * float(scale), fn.__name__
+    assert bool(jnp.all(jnp.isfinite(field.qd)))
+
+
+def test_node_insertion_conserves(model):
+    """Releasing a node splits the root element along its chord: H, momentum and energy unchanged."""
+    structure, params, bounds, segments = model
+    before = assemble(structure, params, _segment(segments, 1))  # [5, 105] s, one element deployed
+    after = assemble(structure, params, _segment(segments, 2))  # [105, 205] s, two
+    t = 105.0
+    y = _perturbed_state(before)
+    new = _insert_node(y, before, deployment_length(params, t), _segment(segments, 2).active)
+    sb, sa = before.at(t), after.at(t)
+    np.testing.assert_allclose(observables.angular_momentum(new, sa), observables.angular_momentum(y, sb),
+                               rtol=1e-12, atol=1e-12)
+    ke = lambda s, y: 0.5 * jnp.sum(y.qd * s.mass_action(y.qd))
+    # the dummy coordinates of reeled nodes carry no velocity in a real run: compare tether parts only
+    assert abs(float(ke(sa, new) - ke(sb, y))) < 1e-9 * float(ke(sb, y))
+
+
+def test_run_conserves_angular_momentum_and_spins_down(run):
+    """Over the run (two reel-outs, one insertion): |dH| / |H| < 1e-6 and w_t J(L) = H.
+
+    The integrator's tolerance is 1e-9 over ~1e4 steps; H is conserved by the
+    equations exactly (above), so 1e-6 bounds the integration error. The sail
+    spin rate follows H / J(L) with J of the straight sail: within 2 % (the
+    tethers stretch by ~0.5 %, and coning and libration move mass) while it
+    reels out.
+    """
+    assert run.attrs["status"] == "ok"
+    h = run.angular_momentum.values
+    assert np.max(np.linalg.norm(h - h[0], axis=1)) < 1e-6 * np.linalg.norm(h[0])
+    assert np.max(np.abs(run.linear_momentum.values)) < 1e-9
+    assert float(run.constraint_residual.max()) < 1e-10
+
+    structure, params, *_ = model_from_config(_config())
+    bounds, segments = deployment_segments(structure, params, jnp.asarray(DURATION))
+    # during the reel-out within 2 %; 10 s after its abrupt stop the hub and
+    # the ring still exchange momentum through the tethers (measured 4.6 %)
+    for t, tol in ((0.0, 0.02), (50.0, 0.02), (100.0, 0.02), (150.0, 0.02), (DURATION, 0.06)):
+        k = int(np.searchsorted(np.asarray(bounds), t, side="right") - 1)
+        k = min(k, len(bounds) - 2)
+        system = assemble(structure, params, _segment(segments, k)).at(t)
+        q = initial._radial_positions(system, lambda arc: arc)
+        omega_x = _deployed(system, jnp.cross(jnp.array([1.0, 0.0, 0.0])[:, None], q, axis=0))
+        inertia = float(jnp.sum(omega_x * system.mass_action(omega_x)))
+        w = float(run.spin_rate.sel(time=t, method="nearest"))
+        assert abs(w * inertia - float(np.linalg.norm(h[0]))) < tol * float(np.linalg.norm(h[0])), t
+    # the spin falls as the sail grows: J(300 m) / J(100 m) ~ 7
+    assert float(run.spin_rate[-1]) < 0.25 * float(run.spin_rate[0])
+
+
+def test_deployment_refuses_equilibrium_start():
+    with pytest.raises(es.ConfigError, match="initial.state"):
+        model_from_config(_config(**{"initial.state": "equilibrium"}))
