@@ -385,7 +385,7 @@ def _sharded(structure, options, mode, devices):
     """``solve_block`` over ``len(devices)`` blocks at once, one block per device (``shard_map``)."""
     from jax.sharding import AxisType, PartitionSpec
 
-    mesh = jax.make_mesh((len(devices),), ("sweep",), axis_types=(AxisType.Explicit,), devices=devices)
+    mesh = jax.make_mesh((len(devices),), ("sweep",), axis_types=(AxisType.Auto,), devices=devices)
     spec = PartitionSpec("sweep")
     fn = _shard_map(
         functools.partial(_block, structure, options, mode),

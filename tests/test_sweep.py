@@ -240,8 +240,10 @@ _MULTI = textwrap.dedent("""
 
 def test_four_devices_equal_one(result, tmp_path):
     """XLA_FLAGS=--xla_force_host_platform_device_count=4: shard_map over the blocks gives the
-    one-device numbers. Bitwise is expected (same per-block computation); checked to 1e-12 relative
-    so that a different XLA fusion on the sharded program does not fail the test spuriously."""
+    one-device numbers. Not bitwise: the sharded program is fused differently by XLA, and the
+    rounding difference is amplified in tensions (EA x strain, strain ~1e-6): measured 5e-10 of the
+    maximum tension. Checked to 1e-8 of each variable's maximum, three decades below the 1e-5 by
+    which two different step sequences differ (test_member_matches_single_run)."""
     out = tmp_path / "multi.nc"
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4", JAX_PLATFORMS="cpu")
     script = _MULTI.format(base=BASE, vary=VARY, chunk=CHUNK)
@@ -251,7 +253,7 @@ def test_four_devices_equal_one(result, tmp_path):
     with xr.open_dataset(out, engine="h5netcdf") as multi:
         for name in SMOOTH:
             b = result[name].values
-            np.testing.assert_allclose(multi[name].values, b, rtol=1e-12, atol=1e-12 * np.max(np.abs(b)), err_msg=name)
+            np.testing.assert_allclose(multi[name].values, b, rtol=0, atol=1e-8 * np.max(np.abs(b)), err_msg=name)
         assert list(multi.status.values) == ["ok"] * 6
 
 
