@@ -18,6 +18,7 @@ from .sweep import sweep as sweep  # es.sweep is the function; the module is esa
 from .system import Params as Params
 from .system import Structure as Structure
 from .system import assemble as assemble
+from .tune import tune as tune
 
 __all__ = [
     "Config", "ConfigError", "default_config", "load_config", "simulate", "solve",

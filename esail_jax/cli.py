@@ -157,8 +157,102 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _cmd_tune(args: argparse.Namespace) -> int:
-    """Optimise continuous parameters against an objective."""
-    return _not_available("tune")
+    """Optimise continuous parameters against an objective; write the tuned TOML and a loss history."""
+    import math
+
+    from esail_jax.tune import OBJECTIVES, tune
+
+    if not args.objective:
+        raise UsageError(f"--objective is required ({', '.join(OBJECTIVES)})")
+    if not args.params:
+        raise UsageError("--params is required (comma-separated section.key names)")
+    if not args.output:
+        raise UsageError("-o/--output TUNED.toml is required")
+    if args.steps < 1:
+        raise UsageError(f"--steps = {args.steps}: must be >= 1")
+    if not (math.isfinite(args.learning_rate) and args.learning_rate > 0):
+        raise UsageError(f"--learning-rate = {args.learning_rate}: must be a finite number > 0")
+    keys = [k.strip() for k in args.params.split(",") if k.strip()]
+    cfg = _resolve_config(args.config, args.set)
+    out = Path(args.output)
+    _check_output_path(out)
+    history = Path(args.history) if args.history else out.with_suffix(".history.csv")
+    _check_output_path(history)
+    _report_warnings(cfg)
+    kwargs = {"effort_weight": args.effort_weight} if args.effort_weight is not None else None
+    if kwargs and args.objective != "spin_rate":
+        raise UsageError("--effort-weight applies to --objective spin_rate only")
+
+    def report(step, loss, values):
+        shown = ", ".join(f"{k} = {v:.6g}" for k, v in values.items())
+        print(f"step {step + 1:4d}  loss {loss:.6e}  {shown}", file=sys.stderr)
+
+    result = tune(
+        cfg, keys, objective=args.objective, optimizer=args.optimizer, steps=args.steps,
+        learning_rate=args.learning_rate, objective_kwargs=kwargs, callback=report,
+    )
+    try:
+        result.write(out, history)
+    except OSError as err:
+        raise UsageError(f"cannot write output '{out}': {err.strerror or err}") from None
+    print(f"objective {result.objective}: {result.initial_loss:.6e} -> {result.final_loss:.6e} "
+          f"({len(result.history) - 1} {result.optimizer} steps)")
+    for key in result.keys:
+        print(f"{key} = {cfg[key]!r} -> {result.config[key]!r}")
+    print(f"wrote {out} and {history}")
+    if not math.isfinite(result.final_loss):
+        _error(f"the objective became non-finite (see {history})")
+        return EXIT_FAILURE
+    return EXIT_OK
+
+
+def _cmd_sensitivity(args: argparse.Namespace) -> int:
+    """Print the derivatives of an observable at given times with respect to config keys."""
+    import json
+    import math
+
+    from esail_jax import gradients
+    from esail_jax.config import SCHEMA
+    from esail_jax.observables import UNITS
+
+    of = [o.strip() for o in args.of.split(",") if o.strip()]
+    wrt = [k.strip() for k in args.wrt.split(",") if k.strip()]
+    try:
+        at = [float(t) for t in args.at.split(",") if t.strip()]
+    except ValueError:
+        raise UsageError(f"--at = {args.at!r}: expected times in seconds, e.g. 600 or 60,600") from None
+    if not of or not wrt or not at:
+        raise UsageError("--of, --at and --wrt each need at least one value")
+    if any(not math.isfinite(t) or t < 0 for t in at):
+        raise UsageError(f"--at = {args.at!r}: times must be finite and >= 0")
+    cfg = _resolve_config(args.config, args.set)
+    for name in of:
+        gradients.parse_observable(name)
+    sens = gradients.sensitivity(cfg, of=of, at=at, wrt=wrt, mode=args.mode)
+    jac = sens.normalized() if args.normalized else sens.jacobian
+    if not all(math.isfinite(x) for x in sens.jacobian.ravel()):
+        _warn("some derivatives are not finite")
+    if args.json:
+        if args.normalized:
+            rows = {f"{o}@{t:g}": {w: float(jac[i, j, k]) for k, w in enumerate(sens.wrt)}
+                    for i, o in enumerate(sens.of) for j, t in enumerate(sens.at)}
+            body = next(iter(rows.values())) if len(rows) == 1 else rows
+        else:
+            body = sens.to_dict()
+        print(json.dumps(body))
+        return EXIT_OK
+    for i, name in enumerate(sens.of):
+        unit = UNITS.get(name.split(".")[0], "")
+        for j, t in enumerate(sens.at):
+            print(f"{name} at t = {t:g} s: {sens.value[i, j]:.10g} {unit}")
+            for k, key in enumerate(sens.wrt):
+                if args.normalized:
+                    print(f"  d ln {name} / d ln {key} = {jac[i, j, k]:.6e}")
+                    continue
+                section, _, field = key.partition(".")
+                punit = SCHEMA[section][field].units if field and field in SCHEMA.get(section, {}) else ""
+                print(f"  d {name} / d {key} = {jac[i, j, k]:.6e} {unit} per {punit}".rstrip())
+    return EXIT_OK
 
 
 def _cmd_plot(args: argparse.Namespace) -> int:
@@ -250,11 +344,30 @@ def build_parser() -> argparse.ArgumentParser:
 
     tune = sub.add_parser("tune", help="optimise parameters against an objective")
     tune.add_argument("config", metavar="CONFIG")
-    tune.add_argument("--objective")
-    tune.add_argument("--params")
-    tune.add_argument("-o", "--output", metavar="TUNED.toml")
+    tune.add_argument("--objective", metavar="NAME", help="spin_rate or nutation")
+    tune.add_argument("--params", metavar="KEY,...", help="comma-separated section.key names to tune")
+    tune.add_argument("-o", "--output", metavar="TUNED.toml", help="tuned config (TOML)")
+    tune.add_argument("--optimizer", choices=("adam", "sgd", "lbfgs"), default="adam")
+    tune.add_argument("--steps", type=int, default=20, help="optimizer steps (default: 20)")
+    tune.add_argument("--learning-rate", type=float, default=0.05,
+                      help="step in scaled coordinates (relative for positive keys; default: 0.05)")
+    tune.add_argument("--effort-weight", type=float, default=None, help="spin_rate: control-effort weight")
+    tune.add_argument("--history", metavar="HIST.csv", help="loss history (default: TUNED.history.csv)")
     _add_set(tune)
     tune.set_defaults(func=_cmd_tune)
+
+    sens = sub.add_parser("sensitivity", help="derivatives of an observable with respect to config keys")
+    sens.add_argument("config", metavar="CONFIG")
+    sens.add_argument("--of", required=True, metavar="OBSERVABLE[.component]",
+                      help="e.g. spin_rate, hub_omega_b.y, tension_main.0 (comma-separated for several)")
+    sens.add_argument("--at", required=True, metavar="TIME", help="time(s) in s, comma-separated")
+    sens.add_argument("--wrt", required=True, metavar="SECTION.KEY[,...]", help="config keys")
+    sens.add_argument("--mode", choices=("reverse", "forward"), default="reverse",
+                      help="reverse (checkpointed adjoint) or forward (jacfwd) mode")
+    sens.add_argument("--normalized", action="store_true", help="print d ln obs / d ln p instead")
+    sens.add_argument("--json", action="store_true", help='print one JSON object {"section.key": value}')
+    _add_set(sens)
+    sens.set_defaults(func=_cmd_sensitivity)
 
     plot = sub.add_parser("plot", help="draw the paper's figures for a run (several runs: overlaid)")
     plot.add_argument("run_files", nargs="+", metavar="RUN.nc",

@@ -1,0 +1,459 @@
+"""Differentiable runs: a pure function from continuous parameters to observables.
+
+The E-sail model splits into a static :class:`~esail_jax.system.Structure`
+(counts, element numbers, switches) and traced
+:class:`~esail_jax.system.Params` (every physical number and gain). This
+module exposes that split as a pure function::
+
+    f = es.observables_fn(cfg, wrt=["control.gain_hub", "attitude.sail_angle_deg"])
+    obs = f(f.values0)                          # dict name -> (time, ...) arrays
+    g = jax.grad(lambda v: f(v)["spin_rate"][-1])(f.values0)
+
+``f`` is an :class:`ObservablesFn` (an ``equinox.Module``): its base
+parameters, integrator controls and saved times are array leaves, its
+structure and options static, so ``jax.jit``, ``jax.grad``, ``jax.vmap`` and
+``jax.jacfwd`` all apply and one compilation serves every parameter value
+(and every config with the same structure). ``values`` is a dict mapping
+each ``wrt`` name to a float64 scalar.
+
+**Names.** ``wrt`` takes dotted config keys (:data:`CONFIG_KEYS`) or
+:class:`~esail_jax.system.Params` field names. A config key is mapped to the
+parameters it sets, with the chain rule: ``attitude.sail_angle_deg`` (deg)
+sets ``Params.sail_angle`` (rad), so its derivative is per degree;
+``main_tether.length`` also moves the auxiliary chord ``2 (r + L) sin(pi/m)``
+when ``aux_tether.length`` is unset; ``hub.height`` moves the spin plane of
+configurations I and III (``-/+ H/2``) when ``attitude.spin_plane_offset``
+is unset; ``attitude.spin_plane_offset`` is the offset in metres whichever
+configuration the config names.
+
+**Adjoint.** ``adjoint="checkpoint"`` (default) is diffrax's
+``RecursiveCheckpointAdjoint`` for reverse mode (``jax.grad``,
+``jax.jacrev``); it does not support ``jax.jvp``. ``adjoint="forward"`` is
+``diffrax.ForwardMode`` for ``jax.jvp`` / ``jax.jacfwd`` (cheaper with few
+parameters); ``"direct"`` supports both at a higher cost. The number of
+checkpoints of the reverse mode is set by diffrax from ``solver.max_steps``:
+``c = floor(sqrt(2 max_steps))`` (about 4470 for the default 1e7), allocated
+up front, so the memory of a gradient is ``c`` times one solver state,
+independent of the horizon; runs of up to ``c`` steps then store every step
+(no recomputation) and longer ones recompute with the online binomial
+scheme. Pass ``max_steps`` to trade memory for time.
+
+**Switches.** Gradients are those of the discretised solution
+(discretise-then-optimise). The hard tension switch ``max(eps, 0)`` and the
+clipped saturation have kinks: derivatives exist almost everywhere but jump
+when an element goes slack or a controller saturates; use
+``solver.tension_model = "smooth"`` and ``control.saturation = "smooth"``
+for gradients meant for optimisation (docs/gradients.md).
+
+:func:`sensitivity` returns the Jacobian of chosen observables at chosen
+times with respect to chosen parameters.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping, Sequence
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import config as config_mod
+from .config import Config, ConfigError
+from .constants import AU
+from .observables import DIMS
+from .simulate import Controls, SolverOptions, model_from_config, solve
+from .system import Params, Structure
+
+__all__ = [
+    "CONFIG_KEYS",
+    "ObservablesFn",
+    "Sensitivity",
+    "observables_fn",
+    "parse_observable",
+    "select",
+    "sensitivity",
+]
+
+# Config key -> (Params field, factor): Params.field = factor * config value.
+CONFIG_KEYS: Mapping[str, tuple[str, float]] = {
+    "hub.mass": ("hub_mass", 1.0),
+    "hub.radius": ("hub_radius", 1.0),
+    "hub.height": ("hub_height", 1.0),
+    "hub.spin_rate": ("spin_rate", 1.0),
+    "main_tether.length": ("main_length", 1.0),
+    "main_tether.youngs_modulus": ("main_youngs_modulus", 1.0),
+    "main_tether.linear_density": ("main_linear_density", 1.0),
+    "main_tether.radius": ("main_radius", 1.0),
+    "main_tether.voltage": ("voltage", 1.0),
+    "main_tether.damping": ("main_damping", 1.0),
+    "aux_tether.youngs_modulus": ("aux_youngs_modulus", 1.0),
+    "aux_tether.linear_density": ("aux_linear_density", 1.0),
+    "aux_tether.radius": ("aux_radius", 1.0),
+    "aux_tether.length": ("aux_length", 1.0),
+    "aux_tether.damping": ("aux_damping", 1.0),
+    "remote_unit.mass": ("remote_unit_mass", 1.0),
+    "attitude.sail_angle_deg": ("sail_angle", math.pi / 180.0),
+    "attitude.spin_plane_offset": ("spin_plane_offset", 1.0),
+    "environment.sun_distance_au": ("sun_distance", AU),
+    "environment.solar_wind_speed": ("solar_wind_speed", 1.0),
+    "environment.electron_density_1au": ("electron_density_1au", 1.0),
+    "environment.electron_temperature_ev": ("electron_temperature_ev", 1.0),
+    "environment.thrust_coefficient": ("thrust_coefficient", 1.0),
+    "control.desired_spin_rate": ("desired_spin_rate", 1.0),
+    "control.gain_hub": ("gain_hub", 1.0),
+    "control.gain_remote": ("gain_remote", 1.0),
+    "control.max_torque": ("max_torque", 1.0),
+    "control.max_force": ("max_force", 1.0),
+    "solver.constraint_stabilization": ("constraint_stabilization", 1.0),
+    "solver.smooth_strain_width": ("smooth_strain_width", 1.0),
+}
+
+_PARAM_FIELDS = tuple(f.name for f in dataclasses.fields(Params))
+_COMPONENTS = {"axis": "xyz", "axis_inertial": "xyz"}
+_ADJOINTS = ("checkpoint", "forward", "direct")
+
+
+def _check_names(wrt: Sequence[str], allow_fields: bool) -> tuple[str, ...]:
+    if isinstance(wrt, str):
+        wrt = [wrt]
+    names = tuple(wrt)
+    if not names:
+        raise ConfigError("wrt: name at least one parameter")
+    for name in names:
+        if name in CONFIG_KEYS or (allow_fields and name in _PARAM_FIELDS):
+            continue
+        if "." in name:
+            try:
+                config_mod._split_dotted(name)
+            except ConfigError as err:
+                raise ConfigError(f"wrt: {err}") from None
+            raise ConfigError(
+                f"wrt: '{name}' is not a continuous parameter; differentiable keys are "
+                + ", ".join(CONFIG_KEYS)
+            )
+        hint = config_mod._suggest(name, [*CONFIG_KEYS, *_PARAM_FIELDS])
+        raise ConfigError(f"wrt: unknown parameter '{name}'{hint}")
+    if len(set(names)) != len(names):
+        raise ConfigError(f"wrt: a parameter is named twice in {', '.join(names)}")
+    return names
+
+
+class ObservablesFn(eqx.Module):
+    """``values -> observables``: a pure, jit/grad/vmap/jacfwd-able run of one model.
+
+    Call with a dict ``{name: scalar}`` over :attr:`names` (missing names keep
+    their base value). Returns the dict of saved observables, each
+    ``(len(ts), ...)`` (MODEL.md section 9, :data:`esail_jax.observables.DIMS`).
+    """
+
+    structure: Structure = eqx.field(static=True)
+    options: SolverOptions = eqx.field(static=True)
+    names: tuple[str, ...] = eqx.field(static=True)
+    aux_chord: bool = eqx.field(static=True)  # aux length derived from L and r
+    offset_factor: float | None = eqx.field(static=True)  # offset = factor * height
+    params: Params
+    controls: Controls
+    ts: jax.Array
+    base: dict  # name -> float64 scalar, the config's values
+
+    @property
+    def values0(self) -> dict:
+        """The base values of :attr:`names` (a fresh dict of float64 scalars)."""
+        return dict(self.base)
+
+    def params_for(self, values: Mapping[str, jax.Array]) -> Params:
+        """The :class:`Params` with ``values`` applied (chain rule of derived parameters)."""
+        unknown = set(values) - set(self.names)
+        if unknown:
+            raise KeyError(f"not a parameter of this function: {', '.join(sorted(unknown))}")
+        p = self.params
+        updates = {}
+        for name in self.names:
+            if name not in values:
+                continue
+            v = jnp.asarray(values[name], jnp.float64)
+            field, factor = CONFIG_KEYS.get(name, (name, 1.0))
+            updates[field] = v * factor if factor != 1.0 else v
+        get = lambda field: updates.get(field, getattr(p, field))  # noqa: E731
+        if self.aux_chord and ("main_length" in updates or "hub_radius" in updates):
+            if "aux_length" not in updates:
+                span = get("hub_radius") + get("main_length")
+                updates["aux_length"] = 2.0 * span * math.sin(math.pi / self.structure.count)
+        if self.offset_factor is not None and "hub_height" in updates and "spin_plane_offset" not in updates:
+            updates["spin_plane_offset"] = self.offset_factor * updates["hub_height"]
+        if not updates:
+            return p
+        fields = list(updates)
+        return eqx.tree_at(lambda q: [getattr(q, f) for f in fields], p, [updates[f] for f in fields])
+
+    def solve(self, values: Mapping[str, jax.Array]):
+        """The full :func:`esail_jax.simulate.solve` output for ``values``."""
+        return solve(self.structure, self.params_for(values), self.options, self.controls, self.ts)
+
+    def __call__(self, values: Mapping[str, jax.Array]) -> dict:
+        return self.solve(values)[0]
+
+
+def observables_fn(
+    model,
+    options: SolverOptions | None = None,
+    ts=None,
+    wrt: Sequence[str] = (),
+    *,
+    params: Params | None = None,
+    controls: Controls | None = None,
+    adjoint: str = "checkpoint",
+    duration: float | None = None,
+    max_steps: int | None = None,
+) -> ObservablesFn:
+    """A pure function ``values -> observables`` of one model.
+
+    Arguments:
+        model: a :class:`~esail_jax.Config`, or a
+            :class:`~esail_jax.system.Structure` (then ``params`` and
+            ``controls`` give the rest, defaults ``Params()`` and a run of
+            ``max(ts)`` s at rtol = atol = 1e-8, and ``wrt`` names Params fields).
+        options: static :class:`SolverOptions` (default: the config's).
+        ts: saved times (s); default the config's ``output`` grid.
+        wrt: parameter names: dotted config keys (:data:`CONFIG_KEYS`,
+            chain rule applied) or Params field names.
+        adjoint: ``"checkpoint"`` (reverse mode), ``"forward"`` (jvp/jacfwd)
+            or ``"direct"`` (both, slower); overrides ``options.adjoint``.
+        duration: integrate to this time (s); default the config's
+            ``output.duration``, or ``max(ts)`` when ``ts`` is given.
+        max_steps: override ``solver.max_steps`` (sets the number of
+            reverse-mode checkpoints, see the module docstring).
+
+    Returns:
+        An :class:`ObservablesFn`; ``f.values0`` holds the base values.
+
+    Raises:
+        ConfigError: an unknown or non-continuous parameter name, bad adjoint.
+    """
+    if adjoint not in _ADJOINTS:
+        raise ConfigError(f"adjoint = {adjoint!r}: must be one of {', '.join(map(repr, _ADJOINTS))}")
+    aux_chord, offset_factor = False, None
+    if isinstance(model, Config):
+        names = _check_names(wrt, allow_fields=True)
+        structure, p, opts, ctl, ts_cfg = model_from_config(model)
+        aux_chord = model.aux_tether.length is None and structure.aux
+        if model.attitude.spin_plane_offset is None:
+            offset_factor = config_mod._CONFIGURATION_OFFSET[model.attitude.configuration]
+        params = p if params is None else params
+        controls = ctl if controls is None else controls
+        options = opts if options is None else options
+        if ts is None:
+            ts = ts_cfg
+        elif duration is None:
+            duration = float(np.max(np.asarray(ts)))
+    elif isinstance(model, Structure):
+        structure = model
+        names = _check_names(wrt, allow_fields=True)
+        bad = [n for n in names if n not in _PARAM_FIELDS]
+        if bad:
+            raise ConfigError(f"wrt: with a Structure name Params fields, not config keys ({', '.join(bad)})")
+        if ts is None:
+            raise ConfigError("ts: give the saved times when the model is a Structure")
+        params = Params() if params is None else params
+        options = SolverOptions() if options is None else options
+        if controls is None:
+            end = float(np.max(np.asarray(ts))) if duration is None else duration
+            controls = Controls(*(jnp.asarray(x, jnp.float64) for x in (end, 0.01, 1e-8, 1e-8)))
+    else:
+        raise TypeError(f"model must be a Config or a Structure, got {type(model).__name__}")
+    if duration is not None:
+        controls = eqx.tree_at(lambda c: c.duration, controls, jnp.asarray(duration, jnp.float64))
+    options = dataclasses.replace(options, adjoint=adjoint, progress=False)
+    if max_steps is not None:
+        options = dataclasses.replace(options, max_steps=int(max_steps))
+    base = {}
+    for name in names:
+        field, factor = CONFIG_KEYS.get(name, (name, 1.0))
+        value = getattr(params, field) / factor
+        if isinstance(model, Config) and name in CONFIG_KEYS:
+            raw = model[name]
+            if raw is not None:
+                value = float(raw)
+        base[name] = jnp.asarray(value, jnp.float64)
+    return ObservablesFn(
+        structure=structure, options=options, names=names, aux_chord=aux_chord,
+        offset_factor=offset_factor, params=params, controls=controls,
+        ts=jnp.asarray(ts, jnp.float64), base=base,
+    )
+
+
+# --------------------------------------------------------------------------
+# Observable selection
+
+
+def parse_observable(text: str) -> tuple[str, int | None]:
+    """``"hub_omega_b.y"`` -> ``("hub_omega_b", 1)``; ``"spin_rate"`` -> ``("spin_rate", None)``.
+
+    Components: ``x``/``y``/``z`` for axis dimensions, an integer (0-based)
+    for the tether, aux and residual dimensions. Raises ConfigError.
+    """
+    name, dot, comp = text.strip().partition(".")
+    if name not in DIMS:
+        hint = config_mod._suggest(name, DIMS)
+        raise ConfigError(f"unknown observable '{name}'{hint}")
+    dims = DIMS[name]
+    if not dot:
+        if dims:
+            raise ConfigError(
+                f"observable '{name}' has dimension {dims[0]}: name a component, e.g. "
+                f"'{name}.{_COMPONENTS.get(dims[0], '0')[0]}'"
+            )
+        return name, None
+    if not dims:
+        raise ConfigError(f"observable '{name}' is a scalar: it has no component '{comp}'")
+    if len(dims) > 1:
+        raise ConfigError(f"observable '{name}' has dimensions {dims}: only one-dimensional observables take a component")
+    letters = _COMPONENTS.get(dims[0])
+    if letters is not None:
+        if comp not in letters:
+            raise ConfigError(f"observable '{name}': component '{comp}' must be one of x, y, z")
+        return name, letters.index(comp)
+    try:
+        index = int(comp)
+    except ValueError:
+        raise ConfigError(f"observable '{name}': component '{comp}' must be an integer index ({dims[0]})") from None
+    if index < 0:
+        raise ConfigError(f"observable '{name}': component {index} must be >= 0")
+    return name, index
+
+
+def select(obs: Mapping[str, jax.Array], name: str, index: int | None) -> jax.Array:
+    """The time series (time,) of one observable component."""
+    x = obs[name]
+    return x if index is None else x[:, index]
+
+
+# --------------------------------------------------------------------------
+# Sensitivity
+
+
+@dataclasses.dataclass(frozen=True)
+class Sensitivity:
+    """Jacobian of observables at times with respect to parameters.
+
+    ``jacobian[i, j, k] = d of[i](at[j]) / d wrt[k]`` (units of the
+    observable per unit of the parameter as the config states it, e.g. per
+    degree for ``attitude.sail_angle_deg``); ``value[i, j]`` the observable,
+    ``params[k]`` the parameter's value.
+    """
+
+    of: tuple[str, ...]
+    at: tuple[float, ...]
+    wrt: tuple[str, ...]
+    jacobian: np.ndarray
+    value: np.ndarray
+    params: np.ndarray
+
+    def normalized(self) -> np.ndarray:
+        """``d ln obs / d ln p = (p / obs) d obs / d p`` (NaN where obs is 0)."""
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return self.jacobian * self.params[None, None, :] / self.value[:, :, None]
+
+    def to_dict(self) -> dict:
+        """``{"of@t": {"section.key": value}}``; for one observable at one time ``{"section.key": value}``."""
+        rows = {}
+        for i, of in enumerate(self.of):
+            for j, t in enumerate(self.at):
+                rows[f"{of}@{t:g}"] = {w: float(self.jacobian[i, j, k]) for k, w in enumerate(self.wrt)}
+        if len(rows) == 1:
+            return next(iter(rows.values()))
+        return rows
+
+
+def _checked_times(at) -> tuple[float, ...]:
+    times = (at,) if isinstance(at, (int, float)) else tuple(at)
+    if not times:
+        raise ConfigError("at: give at least one time")
+    out = []
+    for t in times:
+        if isinstance(t, bool) or not isinstance(t, (int, float, np.floating, np.integer)) or not math.isfinite(t):
+            raise ConfigError(f"at = {t!r}: must be a finite number of seconds")
+        if t < 0:
+            raise ConfigError(f"at = {t!r}: must be >= 0 s")
+        out.append(float(t))
+    return tuple(out)
+
+
+def _readout_fn(f: ObservablesFn, selected, index):
+    def readout(values):
+        obs = f(values)
+        rows = [select(obs, name, comp)[index] for name, comp in selected]
+        return jnp.stack(rows)  # (n_of, n_at)
+
+    return readout
+
+
+@eqx.filter_jit
+def _jac_reverse(f, selected, index, values):
+    readout = _readout_fn(f, selected, index)
+    return readout(values), jax.jacrev(readout)(values)
+
+
+@eqx.filter_jit
+def _jac_forward(f, selected, index, values):
+    readout = _readout_fn(f, selected, index)
+    return readout(values), jax.jacfwd(readout)(values)
+
+
+def sensitivity(
+    cfg: Config,
+    of: Sequence[str] | str,
+    at: Sequence[float] | float,
+    wrt: Sequence[str] | str,
+    *,
+    mode: str = "reverse",
+    max_steps: int | None = None,
+) -> Sensitivity:
+    """The Jacobian of observables at chosen times with respect to chosen parameters.
+
+    Arguments:
+        cfg: the run (its ``output.duration`` is replaced by ``max(at)`` and
+            its save grid by the times ``at``).
+        of: observable names, ``name`` or ``name.component`` (``x``/``y``/``z``
+            or a 0-based tether index), e.g. ``"hub_omega_b.y"``.
+        at: times (s).
+        wrt: dotted config keys (:data:`CONFIG_KEYS`) or Params fields.
+        mode: ``"reverse"`` (checkpointed adjoint, one backward pass per
+            observable and time) or ``"forward"`` (one tangent per parameter).
+
+    Returns:
+        A :class:`Sensitivity`.
+
+    Raises:
+        ConfigError: bad names, times or mode (before any compilation).
+    """
+    if mode not in ("reverse", "forward"):
+        raise ConfigError(f"mode = {mode!r}: must be 'reverse' or 'forward'")
+    of = (of,) if isinstance(of, str) else tuple(of)
+    if not of:
+        raise ConfigError("of: name at least one observable")
+    selected = tuple(parse_observable(o) for o in of)
+    times = _checked_times(at)
+    names = _check_names(wrt, allow_fields=True)
+    for (name, comp), text in zip(selected, of):
+        dims = DIMS[name]
+        if comp is not None and dims[0] in ("tether",) and comp >= cfg.main_tether.count:
+            raise ConfigError(f"observable '{text}': tether index must be < main_tether.count = {cfg.main_tether.count}")
+    grid = np.unique(np.asarray((0.0,) + times))
+    index = jnp.asarray([int(np.searchsorted(grid, t)) for t in times])
+    duration = float(grid[-1]) if grid[-1] > 0 else 1e-9
+    f = observables_fn(
+        cfg, ts=grid, wrt=names, duration=duration,
+        adjoint="checkpoint" if mode == "reverse" else "forward", max_steps=max_steps,
+    )
+    values = f.values0
+    run = _jac_reverse if mode == "reverse" else _jac_forward
+    value, jac = run(f, selected, index, values)
+    jacobian = np.stack([np.asarray(jac[n]) for n in names], axis=-1)
+    return Sensitivity(
+        of=tuple(of), at=times, wrt=names, jacobian=jacobian, value=np.asarray(value),
+        params=np.asarray([float(values[n]) for n in names]),
+    )

@@ -1,0 +1,330 @@
+"""Gradient-based tuning of continuous parameters with optax.
+
+``es.tune(cfg, params=[...], objective=..., optimizer="adam"|"lbfgs")``
+differentiates an objective of a run's observables through the whole
+simulation (:mod:`esail_jax.gradients`, checkpointed reverse mode) and takes
+``steps`` optimizer steps; each step (objective, gradient and optimizer
+update, line search included for L-BFGS) is ONE jitted call, compiled once.
+
+Parameters are optimised in scaled coordinates ``x`` (0 at the start):
+a key whose value must be positive and starts positive (gains, moduli,
+densities, lengths, masses) is ``v0 exp(x)`` -- it stays positive and the
+learning rate is a relative step; any other key is ``v0 + s x`` with
+``s = |v0|``, or 1 in the key's units when ``v0 = 0``
+(``attitude.spin_plane_offset``: the hub height).
+
+Built-in objectives (:data:`OBJECTIVES`), each ``f(obs, ts, params) -> scalar``:
+
+* ``"spin_rate"``: ``1/(T g0^2) int (e_t^2 + e_c^2)/2 dt + w_u/T int u^2 dt``
+  with ``e_t = w_t - w_des`` (sail), ``e_c = w_c - w_des`` (hub),
+  ``g0 = w_des - w_t(0)`` the initial gap, and the normalised control effort
+  ``u^2 = (tau_c/tau_max)^2 + mean_i (F_i/F_max)^2``, weight
+  ``effort_weight`` (default 0.05). Time integrals by the trapezoid rule
+  over the saved times.
+* ``"nutation"``: RMS of the transverse hub rates, ``sqrt(1/T int (w_by^2 +
+  w_bz^2) dt)`` in mrad/s.
+
+A custom objective is any callable with that signature (``params`` is the
+:class:`~esail_jax.system.Params` of the run).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import functools
+import math
+import os
+import tempfile
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from . import config as config_mod
+from .config import Config, ConfigError
+from .gradients import CONFIG_KEYS, observables_fn
+
+__all__ = ["OBJECTIVES", "TuneResult", "nutation", "spin_rate_tracking", "tune"]
+
+
+def _integral(y, ts):
+    """Trapezoid rule of ``y`` (time,) over ``ts``."""
+    return jnp.sum(0.5 * (y[1:] + y[:-1]) * (ts[1:] - ts[:-1]))
+
+
+def spin_rate_tracking(obs, ts, params, *, effort_weight=0.05):
+    """Time-integrated squared spin-rate error (normalised) plus a control-effort penalty."""
+    span = ts[-1] - ts[0]
+    w_des = params.desired_spin_rate
+    gap0 = jax.lax.stop_gradient(w_des - obs["spin_rate"][0])
+    gap0 = jnp.where(jnp.abs(gap0) > 0, gap0, 1.0)
+    err = 0.5 * ((obs["spin_rate"] - w_des) ** 2 + (obs["hub_spin_rate"] - w_des) ** 2)
+    effort = (obs["control_torque"] / params.max_torque) ** 2 + jnp.mean(
+        (obs["control_force"] / params.max_force) ** 2, axis=1
+    )
+    return _integral(err, ts) / (span * gap0**2) + effort_weight * _integral(effort, ts) / span
+
+
+def nutation(obs, ts, params):
+    """RMS of the transverse hub angular rates ``w_by``, ``w_bz`` (mrad/s)."""
+    span = ts[-1] - ts[0]
+    w = obs["hub_omega_b"]
+    return 1e3 * jnp.sqrt(_integral(w[:, 1] ** 2 + w[:, 2] ** 2, ts) / span)
+
+
+OBJECTIVES: dict[str, Callable] = {"spin_rate": spin_rate_tracking, "nutation": nutation}
+
+
+@dataclasses.dataclass(frozen=True)
+class TuneResult:
+    """What :func:`tune` found.
+
+    ``config``: the tuned Config; ``params``: tuned values by key;
+    ``history``: loss at each iterate (``steps + 1`` entries: the start and
+    after every step); ``values``: the iterates (``steps + 1`` rows, one
+    column per key); ``keys``, ``objective``, ``optimizer``.
+    """
+
+    config: Config
+    keys: tuple[str, ...]
+    params: dict
+    history: np.ndarray
+    values: np.ndarray
+    objective: str
+    optimizer: str
+
+    @property
+    def best_params(self) -> dict:
+        """The iterate with the lowest finite loss (Adam with a constant rate may end past it)."""
+        losses = np.where(np.isfinite(self.history), self.history, np.inf)
+        return dict(zip(self.keys, (float(v) for v in self.values[int(np.argmin(losses))])))
+
+    @property
+    def initial_loss(self) -> float:
+        return float(self.history[0])
+
+    @property
+    def final_loss(self) -> float:
+        return float(self.history[-1])
+
+    def write(self, toml_path, history_path=None) -> tuple[Path, Path]:
+        """Write the tuned config as TOML and the loss history as CSV (atomically).
+
+        ``history_path`` defaults to ``TUNED.history.csv`` beside the TOML.
+        """
+        toml_path = Path(toml_path)
+        history_path = Path(history_path) if history_path else toml_path.with_suffix(".history.csv")
+        header = (
+            f"# tuned by esail_jax.tune: objective {self.objective}, optimizer {self.optimizer}, "
+            f"{len(self.history) - 1} steps, loss {self.initial_loss:.6g} -> {self.final_loss:.6g}\n"
+        )
+        _atomic_write(toml_path, header + self.config.to_toml())
+        rows = [["step", "loss", *self.keys]]
+        for i, (loss, vals) in enumerate(zip(self.history, self.values)):
+            rows.append([str(i), repr(float(loss)), *(repr(float(v)) for v in vals)])
+        _atomic_write(history_path, "".join(",".join(r) + "\n" for r in rows))
+        return toml_path, history_path
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def read_history(path) -> dict[str, np.ndarray]:
+    """A loss history CSV as ``{column: array}``."""
+    with open(path, newline="", encoding="utf-8") as fh:
+        rows = list(csv.reader(fh))
+    return {name: np.array([float(r[i]) for r in rows[1:]]) for i, name in enumerate(rows[0])}
+
+
+def _scales(cfg: Config, keys: Sequence[str], base: dict) -> tuple[tuple[bool, float], ...]:
+    """Per key: (log-parametrised, scale)."""
+    out = []
+    for key in keys:
+        v0 = float(base[key])
+        section, name = key.split(".")
+        spec = config_mod.SCHEMA[section][name]
+        positive = spec.lo is not None and spec.lo >= 0.0
+        if positive and v0 > 0:
+            out.append((True, 1.0))
+        elif key == "attitude.spin_plane_offset" and v0 == 0:
+            out.append((False, float(cfg.hub.height)))
+        else:
+            out.append((False, abs(v0) if v0 != 0 else 1.0))
+    return tuple(out)
+
+
+def _check_key(key: str) -> None:
+    if key not in CONFIG_KEYS:
+        if "." in key and key.split(".")[0] in config_mod.SCHEMA:
+            try:
+                config_mod._split_dotted(key)
+            except ConfigError as err:
+                raise ConfigError(f"params: {err}") from None
+        hint = config_mod._suggest(key, CONFIG_KEYS)
+        raise ConfigError(f"params: '{key}' is not a tunable continuous parameter{hint}; tunable keys are "
+                          + ", ".join(CONFIG_KEYS))
+
+
+class _Problem(eqx.Module):
+    """The loss of scaled coordinates ``x`` (a dict key -> scalar)."""
+
+    f: eqx.Module
+    base: dict
+    scales: tuple = eqx.field(static=True)
+    objective: Callable = eqx.field(static=True)
+
+    def values(self, x):
+        out = {}
+        for (key, v0), (log, scale) in zip(self.base.items(), self.scales):
+            out[key] = v0 * jnp.exp(x[key]) if log else v0 + scale * x[key]
+        return out
+
+    def __call__(self, x):
+        values = self.values(x)
+        obs, _, _, result, _ = self.f.solve(values)
+        loss = self.objective(obs, self.f.ts, self.f.params_for(values))
+        return jnp.where(result == diffrax.RESULTS.successful, loss, jnp.nan)
+
+
+@eqx.filter_jit
+def _adam_like_step(problem, opt, x, state):
+    loss, grad = jax.value_and_grad(problem)(x)
+    updates, state = opt.update(grad, state, x)
+    return optax.apply_updates(x, updates), state, loss
+
+
+@eqx.filter_jit
+def _lbfgs_step(problem, opt, x, state):
+    loss, grad = optax.value_and_grad_from_state(problem)(x, state=state)
+    updates, state = opt.update(grad, state, x, value=loss, grad=grad, value_fn=problem)
+    return optax.apply_updates(x, updates), state, loss
+
+
+@functools.lru_cache(maxsize=None)
+def _optimizer(name: str, learning_rate: float):
+    """One optax transformation per (name, rate): repeated tunes reuse the compiled step."""
+    if name == "lbfgs":
+        return optax.lbfgs()
+    return (optax.adam if name == "adam" else optax.sgd)(learning_rate)
+
+
+@functools.lru_cache(maxsize=None)
+def _objective(name: str, kwargs: tuple):
+    fn = OBJECTIVES[name]
+    return functools.partial(fn, **dict(kwargs)) if kwargs else fn
+
+
+def tune(
+    cfg: Config,
+    params: Sequence[str],
+    objective: str | Callable = "spin_rate",
+    optimizer: str = "adam",
+    steps: int = 20,
+    learning_rate: float = 0.05,
+    *,
+    objective_kwargs: dict | None = None,
+    max_steps: int | None = None,
+    callback: Callable[[int, float, dict], None] | None = None,
+) -> TuneResult:
+    """Tune continuous config keys to minimise an objective of a run.
+
+    Arguments:
+        cfg: the run to tune (its ``output`` grid is the objective's time grid;
+            use the smooth tension/saturation variants for clean gradients).
+        params: dotted config keys to tune (see
+            :data:`esail_jax.gradients.CONFIG_KEYS`).
+        objective: a name in :data:`OBJECTIVES` or ``f(obs, ts, params) -> scalar``.
+        optimizer: ``"adam"``, ``"sgd"`` or ``"lbfgs"`` (zoom line search;
+            ``learning_rate`` unused).
+        steps: optimizer steps.
+        learning_rate: step in the scaled coordinates (a relative change for
+            log-parametrised keys).
+        objective_kwargs: extra keyword arguments of a built-in objective
+            (e.g. ``{"effort_weight": 0.1}``).
+        max_steps: solver step bound (sets the reverse-mode checkpoints).
+        callback: called as ``callback(step, loss, values)`` after each step.
+
+    Returns:
+        A :class:`TuneResult` (tuned Config, loss history, iterates).
+
+    Raises:
+        ConfigError: unknown keys, objective or optimizer, bad step count or
+        learning rate (before any compilation).
+    """
+    if isinstance(params, str):
+        params = [p for p in params.split(",") if p]
+    keys = tuple(params)
+    if not keys:
+        raise ConfigError("params: name at least one key to tune")
+    for key in keys:
+        _check_key(key)
+    if len(set(keys)) != len(keys):
+        raise ConfigError(f"params: a key is named twice in {', '.join(keys)}")
+    if isinstance(objective, str):
+        if objective not in OBJECTIVES:
+            hint = config_mod._suggest(objective, OBJECTIVES)
+            raise ConfigError(f"objective '{objective}' is unknown{hint}; built-in objectives: {', '.join(OBJECTIVES)}")
+        name = objective
+        fn = _objective(objective, tuple(sorted((objective_kwargs or {}).items())))
+    elif callable(objective):
+        name, fn = getattr(objective, "__name__", "custom"), objective
+    else:
+        raise ConfigError(f"objective must be a name or a callable, got {type(objective).__name__}")
+    if optimizer not in ("adam", "sgd", "lbfgs"):
+        hint = config_mod._suggest(optimizer, ("adam", "sgd", "lbfgs"))
+        raise ConfigError(f"optimizer '{optimizer}' is unknown{hint}; use adam, sgd or lbfgs")
+    if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
+        raise ConfigError(f"steps = {steps!r}: must be an integer >= 1")
+    if not (isinstance(learning_rate, (int, float)) and math.isfinite(learning_rate) and learning_rate > 0):
+        raise ConfigError(f"learning_rate = {learning_rate!r}: must be a finite number > 0")
+
+    f = observables_fn(cfg, wrt=keys, adjoint="checkpoint", max_steps=max_steps)
+    problem = _Problem(f=f, base=f.values0, scales=_scales(cfg, keys, f.values0), objective=fn)
+    x = {k: jnp.zeros((), jnp.float64) for k in keys}
+    opt = _optimizer(optimizer, float(learning_rate))
+    step_fn = _lbfgs_step if optimizer == "lbfgs" else _adam_like_step
+    state = opt.init(x)
+    losses, iterates = [], []
+    for i in range(steps + 1):
+        iterates.append([float(v) for v in problem.values(x).values()])
+        x_new, state_new, loss = step_fn(problem, opt, x, state)
+        losses.append(float(loss))
+        if i == steps or not math.isfinite(losses[-1]):
+            break
+        x, state = x_new, state_new
+        if callback is not None:
+            callback(i, losses[-1], dict(zip(keys, iterates[-1])))
+    finite = [i for i, loss in enumerate(losses) if math.isfinite(loss)]
+    last = finite[-1] if finite else 0  # a failed run: keep the last iterate that ran
+    tuned = dict(zip(keys, iterates[last]))
+    new_cfg = cfg.replace(**{k: _in_range(k, v) for k, v in tuned.items()})
+    return TuneResult(
+        config=new_cfg, keys=keys, params=tuned, history=np.asarray(losses),
+        values=np.asarray(iterates), objective=name, optimizer=optimizer,
+    )
+
+
+def _in_range(key: str, value: float) -> float:
+    """``value`` clipped into the key's schema range (so the tuned config validates)."""
+    section, name = key.split(".")
+    spec = config_mod.SCHEMA[section][name]
+    if spec.lo is not None and value < spec.lo:
+        value = spec.lo
+    if spec.hi is not None and value > spec.hi:
+        value = spec.hi
+    return float(value)

@@ -1,0 +1,127 @@
+"""Tuning with optax (issue 4): a few Adam steps on a tiny problem decrease the
+loss, the tuned TOML round-trips, the loss history is written, bad input
+exits 2 before any compilation.
+
+One tiny structure (3 tethers x 2 elements, 1 km, hub + remote control with
+smooth saturation active, smooth tension), fixed 0.05 s Tsit5 steps over
+3 s; the API and the CLI runs use the same optimizer and objective objects,
+so they share one compiled step.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+import esail_jax as es
+from esail_jax import cli
+from esail_jax.config import ConfigError, load_config
+from esail_jax.tune import OBJECTIVES, read_history, tune
+
+TINY = {
+    "main_tether.count": 3, "main_tether.length": 1000.0, "main_tether.elements": 2,
+    "aux_tether.elements": 2, "attitude.sail_angle_deg": 30.0,
+    "control.mode": "hub+remote", "control.gain_hub": 2.0, "control.gain_remote": 2.0,
+    "control.max_torque": 0.004, "control.max_force": 0.004, "control.saturation": "smooth",
+    "solver.tension_model": "smooth", "solver.smooth_strain_width": 1e-5,
+    "initial.state": "unstretched", "solver.adaptive": False, "solver.dt0": 0.05, "solver.method": "tsit5",
+    "output.duration": 3.0, "output.save_interval": 0.5, "output.progress": False, "solver.max_steps": 64,
+}
+KEYS = ["control.gain_hub", "control.gain_remote"]
+STEPS, LR = 3, 0.2
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("tune")
+    cfg = es.default_config().replace(**TINY)
+    path = folder / "tiny.toml"
+    path.write_text(cfg.to_toml())
+    return cfg, path, folder
+
+
+@pytest.fixture(scope="module")
+def result(tiny):
+    cfg, _, _ = tiny
+    return tune(cfg, KEYS, objective="spin_rate", optimizer="adam", steps=STEPS, learning_rate=LR)
+
+
+def test_adam_steps_decrease_the_loss(result):
+    h = result.history
+    assert len(h) == STEPS + 1 and np.all(np.isfinite(h))
+    assert h[-1] < h[0] * (1 - 1e-4), h
+    assert np.all(np.diff(h) < 0), h  # small steps on a smooth problem: monotone
+    # over a 3 s window the spin-up gained is tiny and the effort penalty dominates: gains fall
+    assert all(result.params[key] != TINY[key] for key in KEYS)
+    assert result.best_params == result.params  # monotone: the last iterate is the best
+
+
+def test_tuned_toml_round_trips(result, tiny):
+    _, _, folder = tiny
+    toml, hist = result.write(folder / "tuned.toml")
+    back = load_config(toml)
+    assert back == result.config
+    for key in KEYS:
+        assert back[key] == result.params[key]
+    assert back["main_tether.length"] == TINY["main_tether.length"]
+    table = read_history(hist)
+    assert list(table) == ["step", "loss", *KEYS]
+    np.testing.assert_array_equal(table["loss"], result.history)
+    np.testing.assert_array_equal(table[KEYS[0]], result.values[:, 0])
+
+
+def test_cli_tune_writes_the_same_result(result, tiny, capsys):
+    _, path, folder = tiny
+    out = folder / "cli_tuned.toml"
+    code = cli.main(["tune", str(path), "--objective", "spin_rate", "--params", ",".join(KEYS),
+                     "--steps", str(STEPS), "--learning-rate", str(LR), "-o", str(out)])
+    captured = capsys.readouterr()
+    assert code == 0, captured.err
+    tuned = load_config(out)
+    for key in KEYS:
+        assert math.isclose(tuned[key], result.params[key], rel_tol=1e-12)
+    assert (folder / "cli_tuned.history.csv").exists()
+    assert "->" in captured.out
+
+
+@pytest.mark.parametrize(
+    "extra, words",
+    [
+        (["--objective", "spin", "--params", "control.gain_hub"], "spin_rate"),
+        (["--objective", "spin_rate", "--params", "control.gian_hub"], "control.gain_hub"),
+        (["--objective", "spin_rate", "--params", "main_tether.elements"], "not a tunable"),
+        (["--objective", "spin_rate", "--params", "control.gain_hub", "--steps", "0"], "--steps"),
+        (["--objective", "spin_rate", "--params", "control.gain_hub", "--learning-rate", "-1"], "learning"),
+        (["--params", "control.gain_hub"], "--objective"),
+        (["--objective", "spin_rate", "--params", "control.gain_hub", "--optimizer", "newton"], "invalid choice"),
+    ],
+)
+def test_cli_bad_input_exits_2(tiny, tmp_path, extra, words, capsys):
+    _, path, _ = tiny
+    code = cli.main(["tune", str(path), *extra, "-o", str(tmp_path / "t.toml")])
+    err = capsys.readouterr().err
+    assert code == 2, err
+    assert words in err, err
+    assert "Traceback" not in err
+    assert not (tmp_path / "t.toml").exists()
+
+
+def test_cli_missing_output_dir_exits_2(tiny, tmp_path, capsys):
+    _, path, _ = tiny
+    code = cli.main(["tune", str(path), "--objective", "nutation", "--params", "attitude.spin_plane_offset",
+                     "-o", str(tmp_path / "nowhere" / "t.toml")])
+    assert code == 2
+    assert "does not exist" in capsys.readouterr().err
+
+
+def test_api_bad_input(tiny):
+    cfg, _, _ = tiny
+    with pytest.raises(ConfigError, match="objective"):
+        tune(cfg, KEYS, objective="speed")
+    with pytest.raises(ConfigError, match="optimizer"):
+        tune(cfg, KEYS, optimizer="adamw")
+    with pytest.raises(ConfigError, match="twice"):
+        tune(cfg, ["control.gain_hub", "control.gain_hub"])
+    with pytest.raises(ConfigError, match="steps"):
+        tune(cfg, KEYS, steps=0)
+    assert set(OBJECTIVES) >= {"spin_rate", "nutation"}
