@@ -85,10 +85,23 @@ def _cmd_run(args: argparse.Namespace) -> int:
     _check_output_path(out)
     _report_warnings(cfg)
 
-    from esail_jax.results import summary, write_dataset
     from esail_jax.simulate import simulate
 
-    ds = simulate(cfg, progress=cfg.output.progress and not args.no_progress)
+    ckpt = _checkpoint_path(out)
+    ds = simulate(cfg, progress=cfg.output.progress and not args.no_progress, checkpoint=ckpt,
+                  handle_signals=True)
+    return _finish_run(ds, out, ckpt)
+
+
+def _checkpoint_path(out: Path) -> str:
+    """Where the checkpoint of a run writing ``out`` goes: ``OUT.nc.ckpt``."""
+    return str(out) + ".ckpt"
+
+
+def _finish_run(ds, out: Path, ckpt: str) -> int:
+    """Write a run's result, print its summary, and turn its status into an exit code."""
+    from esail_jax.results import summary, write_dataset
+
     try:
         write_dataset(ds, out)
     except OSError as err:
@@ -96,14 +109,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
     print(summary(ds))
     status = ds.attrs.get("status", "ok")
     if status != "ok":
-        _error(f"{status}: {ds.attrs.get('message', 'the run failed')} (partial results in '{out}')")
+        hint = f"; continue with: esail resume {ckpt}" if os.path.exists(ckpt) else ""
+        _error(f"{status}: {ds.attrs.get('message', 'the run failed')} (partial results in '{out}'{hint})")
         return EXIT_FAILURE
     return EXIT_OK
-
-
-def _not_available(name: str) -> int:
-    _error(f"'esail {name}' is not available in this version")
-    return EXIT_USAGE
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
@@ -299,7 +308,19 @@ def _cmd_plot(args: argparse.Namespace) -> int:
 
 def _cmd_resume(args: argparse.Namespace) -> int:
     """Continue an interrupted run from its checkpoint."""
-    return _not_available("resume")
+    ckpt = Path(args.checkpoint)
+    if not ckpt.is_file():
+        raise UsageError(f"cannot read checkpoint '{ckpt}': no such file")
+    name = str(ckpt)
+    out = Path(args.output) if args.output else Path(name[: -len(".ckpt")] if name.endswith(".ckpt") else name + ".nc")
+    _check_output_path(out)
+    from esail_jax.simulate import resume
+
+    try:
+        ds = resume(ckpt, progress=not args.no_progress, checkpoint=name, handle_signals=True)
+    except (OSError, ValueError, KeyError) as err:
+        raise UsageError(f"cannot resume from '{ckpt}': {err}") from None
+    return _finish_run(ds, out, name)
 
 
 # --------------------------------------------------------------------------
@@ -387,7 +408,9 @@ def build_parser() -> argparse.ArgumentParser:
     check.set_defaults(func=_cmd_check)
 
     resume = sub.add_parser("resume", help="continue an interrupted run")
-    resume.add_argument("checkpoint", metavar="CHECKPOINT")
+    resume.add_argument("checkpoint", metavar="CHECKPOINT", help="RUN.nc.ckpt written by an interrupted 'esail run'")
+    resume.add_argument("-o", "--output", metavar="OUT.nc", help="result file (default: the checkpoint's run file)")
+    resume.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     resume.set_defaults(func=_cmd_resume)
     return parser
 

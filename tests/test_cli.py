@@ -144,9 +144,8 @@ def test_run_numerical_failure_exits_1_and_keeps_partial_file(tmp_path, fake_eng
     assert "Traceback" not in err
 
 
-@pytest.mark.parametrize("command", [["sweep", "c.toml"], ["tune", "c.toml"], ["resume", "c.ckpt"]])
-def test_later_subcommands_say_not_available(command, capsys):
-    _assert_user_error(capsys, main(command), f"'esail {command[0]}' is not available")
+def test_resume_of_a_missing_checkpoint_is_a_usage_error(capsys, tmp_path):
+    _assert_user_error(capsys, main(["resume", str(tmp_path / "run.nc.ckpt")]), "run.nc.ckpt")
 
 
 def test_argparse_errors_return_2(capsys):
