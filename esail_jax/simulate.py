@@ -384,8 +384,19 @@ def simulate(cfg=None, *, progress=None, y0=None, checkpoint=None, resume_from=N
     Returns:
         An ``xarray.Dataset`` (see :mod:`esail_jax.results`); ``attrs["status"]``
         is ``"ok"`` or the failure (``max_steps``, ``nonfinite``, ``failed``,
-        ``interrupted``) and ``attrs["message"]`` says what and when. A failed
-        run keeps the saved times it reached.
+        ``slack``, ``constraint``, ``interrupted``) and ``attrs["message"]``
+        says what and when. A failed run keeps the saved times it reached
+        (for ``slack`` and ``constraint``: up to the saved time that failed).
+
+    Numerical-failure checks on the saved observables of each chunk: a main
+    tether whose ``tension_main_max`` is 0 (all elements slack; with
+    ``solver.tension_model = "smooth"``: at most the zero-strain ramp value
+    ``EA w / 2``) at consecutive saved times spanning longer than
+    ``solver.slack_time`` gives ``slack``; a ``constraint_residual`` above
+    ``solver.constraint_tolerance`` gives ``constraint``. With
+    ``solver.on_failure = "flag"`` the run goes on and each condition is
+    recorded once (per tether / residual level) in ``attrs["warnings"]``
+    (newline-separated text).
     """
     from .results import write_checkpoint
 
@@ -407,6 +418,47 @@ def simulate(cfg=None, *, progress=None, y0=None, checkpoint=None, resume_from=N
         _Interrupt.signal = None
         for sig in (signal.SIGINT, signal.SIGTERM):
             previous[sig] = signal.signal(sig, _Interrupt.handler)
+    sol_cfg = cfg.solver
+    flag, tol, slack_time = sol_cfg.on_failure == "flag", sol_cfg.constraint_tolerance, sol_cfg.slack_time
+    slack_level = 0.0
+    if sol_cfg.tension_model == "smooth":  # the smooth ramp carries EA w / 2 at zero strain
+        slack_level = 0.5 * cfg.main_tether.youngs_modulus * math.pi * cfg.main_tether.radius**2 * sol_cfg.smooth_strain_width
+    slack_since = np.full(structure.count, np.nan)  # saved time each main tether went slack; nan: taut
+    warnings, flagged = [], set()
+
+    def check(times, piece, stop):
+        """``(index, status, message)`` of the first failure among saved ``times``, or None; flags recorded."""
+        tmax, res = piece.get("tension_main_max"), piece.get("constraint_residual")
+        for j, t in enumerate(times):
+            found = []
+            for level, name in enumerate(("position", "velocity") if res is not None else ()):
+                if res[j, level] > tol:
+                    found.append(("constraint", name, f"the {name}-level constraint residual (constraint_residual) "
+                                  f"= {res[j, level]:.3g} exceeds solver.constraint_tolerance = {tol:g} at t = {t:.6g} s"))
+            if slack_time is not None and tmax is not None:
+                slack = tmax[j] <= slack_level
+                slack_since[:] = np.where(slack, np.where(np.isnan(slack_since), t, slack_since), np.nan)
+                for i in np.nonzero(slack & (t - slack_since > slack_time * (1 + 1e-12)))[0]:
+                    found.append(("slack", int(i), f"main tether {i} went slack (tension_main_max = {tmax[j, i]:.3g} N: "
+                                  f"all its elements untensioned) at t = {slack_since[i]:.6g} s and is still slack at "
+                                  f"t = {t:.6g} s, longer than solver.slack_time = {slack_time:g} s"))
+            for kind, what, msg in found:
+                if stop:
+                    return j, kind, msg
+                if (kind, what) not in flagged:
+                    flagged.add((kind, what))
+                    warnings.append(f"{kind}: {msg}")
+        return None
+
+    def with_warnings(ds):
+        if warnings:
+            ds.attrs["warnings"] = "\n".join(warnings)
+            if ds.attrs["status"] == STATUS_OK:
+                ds.attrs["message"] += f" with {len(warnings)} flagged condition(s) (attrs['warnings'])"
+        return ds
+
+    if resume_from is not None:  # rebuild the slack clocks (and flags) from the part already run
+        check(pieces[0][0], pieces[0][1], stop=False)
     start = time.perf_counter()
     status, message = STATUS_OK, "the run completed"
     ts_dev = jnp.asarray(ts)
@@ -426,7 +478,14 @@ def simulate(cfg=None, *, progress=None, y0=None, checkpoint=None, resume_from=N
             for v in piece.values():
                 finite &= np.all(np.isfinite(v.reshape(v.shape[0], -1)), axis=1)
             cut = int(np.argmin(finite)) if not finite.all() else int(keep.sum())
-            pieces.append((ts[keep][:cut], {k: v[:cut] for k, v in piece.items()}))
+            times = ts[keep][:cut]
+            piece = {k: v[:cut] for k, v in piece.items()}
+            hit = check(times, piece, stop=not flag)
+            if hit is not None:  # a slack tether or a constraint residual: keep up to the failing save
+                j, status, message = hit
+                times, piece = times[: j + 1], {k: v[: j + 1] for k, v in piece.items()}
+                t_end = float(times[-1])
+            pieces.append((times, piece))
             y0, t_now = final, t_end
             if status == STATUS_OK and (_Interrupt.signal or (stop_at is not None and t_now >= stop_at - 1e-9)):
                 if t_now < duration * (1 - 1e-12):
@@ -435,8 +494,8 @@ def simulate(cfg=None, *, progress=None, y0=None, checkpoint=None, resume_from=N
             done = status != STATUS_OK or t_now >= duration * (1 - 1e-12)
             resumable = status in (STATUS_OK, "interrupted", "max_steps")
             if checkpoint is not None and resumable and (status != STATUS_OK or not done):
-                ds = _assemble_dataset(pieces, structure, cfg, status, message, t_now, stats_sum,
-                                       wall0 + time.perf_counter() - start)
+                ds = with_warnings(_assemble_dataset(pieces, structure, cfg, status, message, t_now, stats_sum,
+                                                     wall0 + time.perf_counter() - start))
                 write_checkpoint(ds, y0, t_now, checkpoint)
             if status != STATUS_OK:
                 break
@@ -445,8 +504,8 @@ def simulate(cfg=None, *, progress=None, y0=None, checkpoint=None, resume_from=N
             signal.signal(sig, old_handler)
     if checkpoint is not None and status == STATUS_OK and os.path.exists(checkpoint):
         os.remove(checkpoint)
-    return _assemble_dataset(pieces, structure, cfg, status, message, t_now, stats_sum,
-                             wall0 + time.perf_counter() - start)
+    return with_warnings(_assemble_dataset(pieces, structure, cfg, status, message, t_now, stats_sum,
+                                           wall0 + time.perf_counter() - start))
 
 
 def _assemble_dataset(pieces, structure, cfg, status, message, t_end, stats, wall):
