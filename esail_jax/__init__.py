@@ -9,9 +9,13 @@ from .config import Config as Config
 from .config import ConfigError as ConfigError
 from .config import default_config as default_config
 from .config import load_config as load_config
+from . import gradients as gradients
+from . import plot as plot
 from .results import summary as summary
 from .results import write_dataset as write_dataset
+from .results import load_checkpoint as load_checkpoint
 from .simulate import model_from_config as model_from_config
+from .simulate import resume as resume
 from .simulate import simulate as simulate
 from .simulate import solve as solve
 from .sweep import sweep as sweep  # es.sweep is the function; the module is esail_jax.sweep in sys.modules
@@ -23,4 +27,5 @@ from .tune import tune as tune
 __all__ = [
     "Config", "ConfigError", "default_config", "load_config", "simulate", "solve",
     "model_from_config", "summary", "write_dataset", "Params", "Structure", "assemble",
+    "sweep", "tune", "plot", "gradients", "resume", "load_checkpoint",
 ]

@@ -603,7 +603,7 @@ def _run_cluster(plan, cluster, chunk_size, memory_budget, progress):
             p, c = _take(params, sl), _take(controls, sl)
             payload = (plan.structure, plan.options, plan.mode,
                        {k: np.asarray(getattr(p, k)) for k in names},
-                       {k: np.asarray(getattr(c, k)) for k in ("duration", "dt0", "rtol", "atol")},
+                       {k: np.asarray(getattr(c, k)) for k in ("duration", "dt0", "rtol", "atol", "start")},
                        plan.ts, chunk)
             futures.append(client.submit(_worker_chunk, payload, pure=False))
         bar = _bar(len(futures), progress, "task")

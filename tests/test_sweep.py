@@ -206,10 +206,13 @@ def test_failed_member_does_not_lose_the_others(result, cfg):
     assert list(ds.status.values) == ["ok", "nonfinite", "ok", "ok"]
     assert np.isnan(ds.energy.values[1, 1:]).all()
     # The survivors still agree with the clean sweep to the integration tolerance (their steps differ).
+    # Tensions are EA x strain, a difference of positions: a position error of rtol x 1 km = 1e-5 m
+    # over a 250 m element is 4e-8 of strain against ~2e-5 (measured 2.4e-4 relative): 1e-3 for them.
     for i, j in ((0, 0), (2, 4), (3, 0)):  # plan members (0, 40, 0 deg) -> module sweep members
         for name in SMOOTH:
             b = result[name].values[j]
-            assert np.max(np.abs(ds[name].values[i] - b)) <= 1e-5 * (np.max(np.abs(b)) + 1e-30), name
+            tol = 1e-3 if name.startswith("tension") else 1e-5
+            assert np.max(np.abs(ds[name].values[i] - b)) <= tol * (np.max(np.abs(b)) + 1e-30), name
 
 
 def test_netcdf_round_trip(result, tmp_path):
@@ -286,7 +289,8 @@ def base_toml(tmp_path, cfg):
 def _user_error(capsys, rc, *fragments):
     _, err = capsys.readouterr()
     assert rc == 2, err
-    assert err.startswith("error: ") and "Traceback" not in err, err
+    # config warnings (e.g. Table 1's aux density) may come first; the error is the last line
+    assert err.splitlines()[-1].startswith("error: ") and "Traceback" not in err, err
     for fragment in fragments:
         assert fragment in err, err
 
