@@ -103,8 +103,9 @@ def fake_engine(monkeypatch):
     """Stand-ins for the simulator and writer, recording how they were called."""
     calls = {}
 
-    def simulate(cfg, progress):
+    def simulate(cfg, progress, checkpoint=None, handle_signals=False):
         calls["cfg"], calls["progress"] = cfg, progress
+        calls["checkpoint"], calls["handle_signals"] = checkpoint, handle_signals
         return types.SimpleNamespace(attrs=dict(calls.get("attrs", {"status": "ok", "message": "done"})))
 
     def write_dataset(ds, path):
@@ -125,6 +126,7 @@ def test_run_writes_output_and_prints_summary(tmp_path, fake_engine, capsys):
     assert main(["run", "-o", str(target), "--set", "output.duration=600", "--no-progress"]) == 0
     assert target.read_text() == "netcdf"
     assert fake_engine["cfg"].output.duration == 600.0 and fake_engine["progress"] is False
+    assert fake_engine["checkpoint"] == str(target) + ".ckpt" and fake_engine["handle_signals"] is True
     assert "summary: ok" in capsys.readouterr().out
 
 
