@@ -73,7 +73,8 @@ def readout(f, values):
 @eqx.debug.assert_max_traces(max_traces=1)
 def reverse_batch(f, batch):
     """vmap(jacrev(readout)) with the primal: reverse Jacobians and FD points in one compile."""
-    return jax.vmap(jax.jacrev(lambda v: (readout(f, v), readout(f, v)), has_aux=True))(batch)
+    # lax.map, not vmap: a vmapped reverse-mode solve wedged XLA:CPU's thread pool (all workers idle)
+    return jax.lax.map(jax.jacrev(lambda v: (readout(f, v), readout(f, v)), has_aux=True), batch)
 
 
 @pytest.fixture(scope="module")
