@@ -719,9 +719,7 @@ def test_relative_potential_consistent_with_relative_gravity(ref_norm, x_scale):
 @jax.jit
 def _mass_action_eye(sysm):
     """The raw element-by-element assembly ``M @ I`` (before symmetrisation)."""
-    s = sysm.structure
-    parts = (s, sysm.params, sysm.d, sysm.anchor_coeffs, sysm.l0_main, sysm.l0_aux)
-    return system.mass_action(jnp.eye(s.n_points), parts)
+    return system.mass_action(jnp.eye(sysm.structure.n_points), sysm.mass_parts())
 
 
 @pytest.fixture(scope="module")
