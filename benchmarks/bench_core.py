@@ -43,7 +43,7 @@ def paper_case(duration, elements, **extra):
 
 
 def timed_solve(cfg):
-    """(compile s, run s, steps) for one config."""
+    """(compile s, run s, steps, diffrax result) for one config."""
     structure, params, options, controls, ts = model_from_config(cfg)
     ts = jnp.asarray(ts)
     t0 = time.perf_counter()
@@ -51,7 +51,7 @@ def timed_solve(cfg):
     t1 = time.perf_counter()
     out = jax.block_until_ready(compiled(structure, params, options, controls, ts))
     t2 = time.perf_counter()
-    return t1 - t0, t2 - t1, int(out[4]["num_steps"])
+    return t1 - t0, t2 - t1, int(out[4]["num_steps"]), out[3]
 
 
 def step_cost(count, elements, steps, repeats):
@@ -89,7 +89,7 @@ def main():
         f"{'sim s/wall s':>13} {'peak RSS MiB':>13}",
     ]
     for name, extra in [("default (consistent, 1e-8)", {}), ("fast (lumped, 1e-6)", FAST)]:
-        compile_s, run_s, steps = timed_solve(paper_case(args.duration, args.elements, **extra))
+        compile_s, run_s, steps, _ = timed_solve(paper_case(args.duration, args.elements, **extra))
         peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
         lines.append(f"{name:>28} {args.elements:>8} {args.duration:>9.0f} {compile_s:>10.1f} {run_s:>9.1f} "
                      f"{steps:>9d} {args.duration / run_s:>13.2f} {peak:>13.0f}")

@@ -20,18 +20,15 @@ Prints a table and writes it to ``results/bench_scenarios.txt`` (or ``--out``).
 """
 
 import argparse
-import dataclasses
 import os
 import platform
-import time
 from pathlib import Path
 
 import diffrax
 import jax
-import jax.numpy as jnp
 
 import esail_jax as es
-from esail_jax.simulate import model_from_config, solve
+from bench_core import timed_solve  # same timing (compile, run, steps, result)
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 
@@ -45,22 +42,8 @@ FAMILIES = [
 
 
 def deployment_cases():
-    """``(family, name)`` rows for deployment, empty while the model has none."""
-    if not any("deploy" in f.name for f in dataclasses.fields(es.Structure)):
-        return []
+    """``(family, name)`` rows for the deployment examples."""
     return [("deployment + control", p.stem) for p in sorted(EXAMPLES.glob("deploy*.toml"))]
-
-
-def timed(cfg):
-    """(compile s, run s, steps, result) of one config's solve."""
-    structure, params, options, controls, ts = model_from_config(cfg)
-    ts = jnp.asarray(ts)
-    t0 = time.perf_counter()
-    compiled = solve.lower(structure, params, options, controls, ts).compile()
-    t1 = time.perf_counter()
-    out = jax.block_until_ready(compiled(structure, params, options, controls, ts))
-    t2 = time.perf_counter()
-    return t1 - t0, t2 - t1, int(out[4]["num_steps"]), out[3]
 
 
 def main():
@@ -87,7 +70,7 @@ def main():
             "output.save_interval": min(60.0, args.duration),
             "output.progress": False,
         })
-        compile_s, run_s, steps, result = timed(cfg)
+        compile_s, run_s, steps, result = timed_solve(cfg)
         elements = f"{cfg.main_tether.elements}+{cfg.aux_tether.elements}"
         note = "" if result == diffrax.RESULTS.successful else f"  ({diffrax.RESULTS[result]})"
         lines.append(

@@ -30,11 +30,6 @@ def mass_matrix(mass, radius, height, d):
     )
 
 
-def first_moments(mass):
-    """``integral c_k dm`` (4,): the weights that give the hub CM from ``p`` (kg)."""
-    return mass * jnp.array([1.0, 0.0, 0.0, 0.0])
-
-
 def inertia_body(mass, radius, height):
     """Cylinder inertia about its CM in body axes (3, 3), kg m^2; Xb = symmetry axis."""
     jt = mass * (3.0 * radius**2 + height**2) / 12.0
