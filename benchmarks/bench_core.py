@@ -20,10 +20,10 @@ import statistics
 import time
 
 import jax
-import jax.numpy as jnp
 
 import esail_jax as es
-from esail_jax.simulate import model_from_config, solve
+from esail_jax.model import model_from_config
+from esail_jax.simulate import solve
 
 
 FAST = {"main_tether.mass_matrix": "lumped", "aux_tether.mass_matrix": "lumped",
@@ -44,14 +44,13 @@ def paper_case(duration, elements, **extra):
 
 def timed_solve(cfg):
     """(compile s, run s, steps, diffrax result) for one config."""
-    structure, params, options, controls, ts = model_from_config(cfg)
-    ts = jnp.asarray(ts)
+    model = model_from_config(cfg)
     t0 = time.perf_counter()
-    compiled = solve.lower(structure, params, options, controls, ts).compile()
+    compiled = solve.lower(model).compile()
     t1 = time.perf_counter()
-    out = jax.block_until_ready(compiled(structure, params, options, controls, ts))
+    sol = jax.block_until_ready(compiled(model))
     t2 = time.perf_counter()
-    return t1 - t0, t2 - t1, int(out[4]["num_steps"]), out[3]
+    return t1 - t0, t2 - t1, int(sol.stats["num_steps"]), sol.result
 
 
 def step_cost(count, elements, steps, repeats):
@@ -61,13 +60,12 @@ def step_cost(count, elements, steps, repeats):
         "aux_tether.enabled": count >= 3, "solver.adaptive": False, "solver.dt0": 0.01,
         "output.duration": 0.01 * steps, "output.save_interval": 0.01 * steps, "output.progress": False,
     })
-    structure, params, options, controls, ts = model_from_config(cfg)
-    ts = jnp.asarray(ts)
-    compiled = solve.lower(structure, params, options, controls, ts).compile()
+    model = model_from_config(cfg)
+    compiled = solve.lower(model).compile()
     times = []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        jax.block_until_ready(compiled(structure, params, options, controls, ts))
+        jax.block_until_ready(compiled(model))
         times.append(time.perf_counter() - t0)
     return statistics.median(times) / steps
 

@@ -88,7 +88,7 @@ def child(args):
         return spin_rate_tracking(obs, f.ts, f.params_for(values))
 
     def stats_of(f, values):
-        return f.solve(values)[4]["num_steps"]
+        return f.solve(values).stats["num_steps"]
 
     run = {
         "forward": eqx.filter_jit(lambda f, v: (objective(f, v), 0)),

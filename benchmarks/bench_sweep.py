@@ -17,7 +17,6 @@ Prints a table and writes it to ``results/bench_sweep.txt`` (or ``--out``).
 """
 
 import argparse
-import importlib
 import os
 import platform
 import statistics
@@ -28,9 +27,9 @@ import jax.numpy as jnp
 import numpy as np
 
 import esail_jax as es
-from esail_jax.simulate import model_from_config, solve
-
-sw = importlib.import_module("esail_jax.sweep")  # es.sweep is the function
+import esail_jax.sweep as sw
+from esail_jax.model import model_from_config
+from esail_jax.simulate import solve
 
 
 def small_sail(duration, fixed):
@@ -53,13 +52,12 @@ def median_time(fn, repeats):
 
 
 def single(cfg, repeats):
-    structure, params, options, controls, ts = model_from_config(cfg)
-    ts = jnp.asarray(ts)
+    model = model_from_config(cfg)
     t0 = time.perf_counter()
-    compiled = solve.lower(structure, params, options, controls, ts).compile()
+    compiled = solve.lower(model).compile()
     compile_s = time.perf_counter() - t0
-    run, out = median_time(lambda: compiled(structure, params, options, controls, ts), repeats)
-    return compile_s, run, int(out[4]["num_steps"])
+    run, sol = median_time(lambda: compiled(model), repeats)
+    return compile_s, run, int(sol.stats["num_steps"])
 
 
 def batch(cfg, size, mode, repeats):
@@ -71,8 +69,8 @@ def batch(cfg, size, mode, repeats):
     compiled = sw.solve_block.lower(*args).compile()
     compile_s = time.perf_counter() - t0
     run, out = median_time(lambda: compiled(*args[3:]), repeats)
-    codes = np.asarray(out[2])
-    return compile_s, run, int(np.max(np.asarray(out[3]))), int(np.sum(codes == 0))
+    codes = np.asarray(out.code)
+    return compile_s, run, int(np.max(np.asarray(out.steps))), int(np.sum(codes == 0))
 
 
 def main():

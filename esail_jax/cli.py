@@ -1,4 +1,4 @@
-"""The ``esail`` command line: run, sweep, tune, plot, check, resume.
+"""The ``esail`` command line: run, sweep, sensitivity, tune, plot, check, resume.
 
 Exit status: 0 on success, 2 on a bad command line or config (one line
 ``error: ...`` on stderr, no traceback), 1 on a numerical failure.
@@ -424,7 +424,7 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_OK if exit_.code is None else int(exit_.code)
     if args.command is None:
         parser.print_usage(sys.stderr)
-        _error("a command is required (run, sweep, tune, plot, check, resume)")
+        _error("a command is required (run, sweep, sensitivity, tune, plot, check, resume)")
         return EXIT_USAGE
     try:
         return args.func(args)

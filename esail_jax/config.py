@@ -32,6 +32,8 @@ from typing import Any
 
 import tomli_w
 
+from .constants import AU
+
 __all__ = [
     "SCHEMA",
     "SECTION_DOCS",
@@ -41,11 +43,19 @@ __all__ = [
     "RULES",
     "Rule",
     "Section",
+    "CONFIGURATION_OFFSET",
+    "DIFFERENTIABLE_KEYS",
+    "Derivation",
+    "PARAM_KEYS",
+    "SOLVER_CLASSES",
+    "STRUCTURAL_KEYS",
+    "aux_chord",
     "aux_length",
     "default_config",
     "iter_keys",
     "load_config",
     "load_config_text",
+    "param_values",
     "parse_override",
     "spin_plane_offset",
 ]
@@ -69,6 +79,10 @@ class Key:
     choices: tuple[str, ...] | None = None
     optional: bool = False
     hi_open: bool = False
+    param: str | None = None  # the Params field it sets (SI value = factor * config value)
+    factor: float = 1.0
+    structural: bool = False  # changes array shapes, compiled code or the saved times
+    differentiable: bool = True  # (param keys) a derivative with respect to it is meaningful
 
     def range_text(self) -> str:
         """The allowed range in words, e.g. ``must be > 0``; '' if unbounded."""
@@ -107,18 +121,23 @@ def _i(default, units, doc, **kw) -> Key:
     return Key(default, int, units, doc, **kw)
 
 
-def _b(default, doc) -> Key:
-    return Key(default, bool, "-", doc)
+def _b(default, doc, **kw) -> Key:
+    return Key(default, bool, "-", doc, **kw)
 
 
-def _s(default, doc, choices) -> Key:
-    return Key(default, str, "-", doc, choices=tuple(choices))
+def _s(default, doc, choices, **kw) -> Key:
+    return Key(default, str, "-", doc, choices=tuple(choices), **kw)
 
 
+_DEG = math.pi / 180.0
 _POS = {"lo": 0.0, "lo_open": True}
 _NONNEG = {"lo": 0.0}
 _MASS_MATRIX = ("consistent", "lumped")
-_SOLVERS = ("tsit5", "dopri5", "dopri8", "heun", "bosh3", "ralston", "midpoint", "euler")
+SOLVER_CLASSES: Mapping[str, str] = MappingProxyType({
+    "tsit5": "Tsit5", "dopri5": "Dopri5", "dopri8": "Dopri8", "heun": "Heun",
+    "bosh3": "Bosh3", "ralston": "Ralston", "midpoint": "Midpoint", "euler": "Euler",
+})
+"""``solver.method`` -> the diffrax solver class name (``esail_jax.integrate.SOLVERS`` holds the classes)."""
 
 SECTION_DOCS: Mapping[str, str] = MappingProxyType(
     {
@@ -138,94 +157,94 @@ SECTION_DOCS: Mapping[str, str] = MappingProxyType(
 
 _SCHEMA: dict[str, dict[str, Key]] = {
     "hub": {
-        "mass": _f(1000.0, "kg", "Hub mass.", **_POS),
-        "radius": _f(1.0, "m", "Hub cylinder radius.", **_POS),
-        "height": _f(1.0, "m", "Hub cylinder height along the spin axis Xb.", **_POS),
-        "spin_rate": _f(0.004, "rad/s", "Initial spin rate about Xb."),
+        "mass": _f(1000.0, "kg", "Hub mass.", **_POS, param="hub_mass"),
+        "radius": _f(1.0, "m", "Hub cylinder radius.", **_POS, param="hub_radius"),
+        "height": _f(1.0, "m", "Hub cylinder height along the spin axis Xb.", **_POS, param="hub_height"),
+        "spin_rate": _f(0.004, "rad/s", "Initial spin rate about Xb.", param="spin_rate"),
     },
     "main_tether": {
-        "count": _i(12, "1", "Number of main tethers.", lo=1, hi=64),
-        "length": _f(10000.0, "m", "Unstretched length of each main tether.", **_POS),
-        "youngs_modulus": _f(70e9, "Pa", "Young's modulus of the main tether.", **_POS),
-        "linear_density": _f(1.155e-5, "kg/m", "Mass per unit length of the main tether.", **_POS),
-        "radius": _f(3.69e-5, "m", "Main tether wire radius (also the thrust wire radius r_w).", **_POS),
-        "elements": _i(10, "1", "Finite elements per main tether.", lo=1, hi=400),
-        "mass_matrix": _s("consistent", "Element mass matrix of the main tether.", _MASS_MATRIX),
-        "voltage": _f(20000.0, "V", "Main tether potential relative to the plasma.", **_NONNEG),
-        "damping": _f(0.0, "s", "Kelvin-Voigt retardation time: stress = E (eps + damping deps/dt).", **_NONNEG),
+        "count": _i(12, "1", "Number of main tethers.", lo=1, hi=64, structural=True),
+        "length": _f(10000.0, "m", "Unstretched length of each main tether.", **_POS, param="main_length"),
+        "youngs_modulus": _f(70e9, "Pa", "Young's modulus of the main tether.", **_POS, param="main_youngs_modulus"),
+        "linear_density": _f(1.155e-5, "kg/m", "Mass per unit length of the main tether.", **_POS, param="main_linear_density"),
+        "radius": _f(3.69e-5, "m", "Main tether wire radius (also the thrust wire radius r_w).", **_POS, param="main_radius"),
+        "elements": _i(10, "1", "Finite elements per main tether.", lo=1, hi=400, structural=True),
+        "mass_matrix": _s("consistent", "Element mass matrix of the main tether.", _MASS_MATRIX, structural=True),
+        "voltage": _f(20000.0, "V", "Main tether potential relative to the plasma.", **_NONNEG, param="voltage"),
+        "damping": _f(0.0, "s", "Kelvin-Voigt retardation time: stress = E (eps + damping deps/dt).", **_NONNEG, param="main_damping"),
     },
     "aux_tether": {
-        "enabled": _b(True, "Whether the auxiliary ring of tethers is present."),
-        "youngs_modulus": _f(2.5e9, "Pa", "Young's modulus of the auxiliary tether.", **_POS),
-        "linear_density": _f(2.705e-4, "kg/m", "Mass per unit length of the auxiliary tether.", **_POS),
-        "radius": _f(2.462e-5, "m", "Auxiliary tether radius.", **_POS),
+        "enabled": _b(True, "Whether the auxiliary ring of tethers is present.", structural=True),
+        "youngs_modulus": _f(2.5e9, "Pa", "Young's modulus of the auxiliary tether.", **_POS, param="aux_youngs_modulus"),
+        "linear_density": _f(2.705e-4, "kg/m", "Mass per unit length of the auxiliary tether.", **_POS, param="aux_linear_density"),
+        "radius": _f(2.462e-5, "m", "Auxiliary tether radius.", **_POS, param="aux_radius"),
         "length": _f(
             None, "m", "Unstretched length; unset: the remote-unit chord 2 (r + L) sin(pi/m).",
-            optional=True, **_POS,
+            optional=True, **_POS, param="aux_length",
         ),
-        "elements": _i(4, "1", "Finite elements per auxiliary tether.", lo=1, hi=400),
-        "mass_matrix": _s("consistent", "Element mass matrix of the auxiliary tether.", _MASS_MATRIX),
-        "damping": _f(0.0, "s", "Kelvin-Voigt retardation time of the auxiliary tether.", **_NONNEG),
+        "elements": _i(4, "1", "Finite elements per auxiliary tether.", lo=1, hi=400, structural=True),
+        "mass_matrix": _s("consistent", "Element mass matrix of the auxiliary tether.", _MASS_MATRIX, structural=True),
+        "damping": _f(0.0, "s", "Kelvin-Voigt retardation time of the auxiliary tether.", **_NONNEG, param="aux_damping"),
     },
     "remote_unit": {
-        "mass": _f(1.5, "kg", "Mass of each remote unit.", **_NONNEG),
+        "mass": _f(1.5, "kg", "Mass of each remote unit.", **_NONNEG, param="remote_unit_mass"),
     },
     "attitude": {
-        "sail_angle_deg": _f(0.0, "deg", "Initial sail angle: spin axis turned from the sun line about Zs.", lo=-180.0, hi=180.0),
+        "sail_angle_deg": _f(0.0, "deg", "Initial sail angle: spin axis turned from the sun line about Zs.", lo=-180.0, hi=180.0, param="sail_angle", factor=_DEG),
         "configuration": _s("II", "Spin plane at the hub's bottom (I), middle (II) or top (III).", ("I", "II", "III")),
         "spin_plane_offset": _f(
             None, "m", "Spin plane position along Xb from the hub centre; overrides configuration.",
-            optional=True, lo=-1e3, hi=1e3,
+            optional=True, lo=-1e3, hi=1e3, param="spin_plane_offset",
         ),
     },
     "environment": {
-        "sun_distance_au": _f(1.0, "au", "Initial heliocentric distance of the centre of mass.", lo=0.0, lo_open=True, hi=100.0),
-        "solar_wind_speed": _f(4.0e5, "m/s", "Radial solar wind speed.", **_NONNEG),
-        "electron_density_1au": _f(7.3e6, "m^-3", "Solar wind electron density at 1 au (scales as r^-2).", **_POS),
-        "electron_temperature_ev": _f(12.0, "eV", "Solar wind electron temperature.", **_POS),
-        "thrust_coefficient": _f(11.74, "1", "Thrust law coefficient K (paper 11.74; Janhunen & Sandroos 2007 use 3.09).", **_NONNEG),
-        "gravity": _b(True, "Whether solar gravity acts."),
-        "thrust": _b(True, "Whether the solar wind thrust acts on the main tethers."),
-        "temperature_scaling": _b(False, "Whether the electron temperature scales as r^(-1/3)."),
+        "sun_distance_au": _f(1.0, "au", "Initial heliocentric distance of the centre of mass.", lo=0.0, lo_open=True, hi=100.0, param="sun_distance", factor=AU),
+        "solar_wind_speed": _f(4.0e5, "m/s", "Radial solar wind speed.", **_NONNEG, param="solar_wind_speed"),
+        "electron_density_1au": _f(7.3e6, "m^-3", "Solar wind electron density at 1 au (scales as r^-2).", **_POS, param="electron_density_1au"),
+        "electron_temperature_ev": _f(12.0, "eV", "Solar wind electron temperature.", **_POS, param="electron_temperature_ev"),
+        "thrust_coefficient": _f(11.74, "1", "Thrust law coefficient K (paper 11.74; Janhunen & Sandroos 2007 use 3.09).", **_NONNEG, param="thrust_coefficient"),
+        "gravity": _b(True, "Whether solar gravity acts.", param="gravity"),
+        "thrust": _b(True, "Whether the solar wind thrust acts on the main tethers.", param="thrust"),
+        "temperature_scaling": _b(False, "Whether the electron temperature scales as r^(-1/3).", param="temperature_scaling"),
     },
     "control": {
-        "mode": _s("none", "Which actuators control the spin rate.", ("none", "hub", "hub+remote")),
-        "desired_spin_rate": _f(0.0045, "rad/s", "Target spin rate w_des."),
-        "gain_hub": _f(0.0, "N m s", "Hub torque gain kappa_c.", **_NONNEG),
-        "gain_remote": _f(0.0, "N s", "Remote-unit force gain kappa_t.", **_NONNEG),
-        "max_torque": _f(0.01, "N m", "Saturation of the hub control torque.", **_POS),
-        "max_force": _f(0.01, "N", "Saturation of each remote-unit control force.", **_POS),
-        "saturation": _s("clip", "Saturation law: hard clip or a smooth variant.", ("clip", "smooth")),
-        "start": _f(0.0, "s", "Time the control switches on.", **_NONNEG),
-        "stop": _f(None, "s", "Time the control switches off; unset: the end of the run.", optional=True, **_NONNEG),
+        "mode": _s("none", "Which actuators control the spin rate.", ("none", "hub", "hub+remote"), structural=True),
+        "desired_spin_rate": _f(0.0045, "rad/s", "Target spin rate w_des.", param="desired_spin_rate"),
+        "gain_hub": _f(0.0, "N m s", "Hub torque gain kappa_c.", **_NONNEG, param="gain_hub"),
+        "gain_remote": _f(0.0, "N s", "Remote-unit force gain kappa_t.", **_NONNEG, param="gain_remote"),
+        "max_torque": _f(0.01, "N m", "Saturation of the hub control torque.", **_POS, param="max_torque"),
+        "max_force": _f(0.01, "N", "Saturation of each remote-unit control force.", **_POS, param="max_force"),
+        "saturation": _s("clip", "Saturation law: hard clip or a smooth variant.", ("clip", "smooth"), structural=True),
+        "start": _f(0.0, "s", "Time the control switches on.", **_NONNEG, param="control_start", differentiable=False),
+        "stop": _f(None, "s", "Time the control switches off; unset: the end of the run.", optional=True, **_NONNEG, param="control_stop", differentiable=False),
     },
     "deployment": {
-        "enabled": _b(False, "Whether the main tethers are reeled out during the run."),
-        "initial_length": _f(1000.0, "m", "Main tether length when deployment starts.", **_POS),
-        "final_length": _f(10000.0, "m", "Main tether length when deployment ends.", **_POS),
-        "speed": _f(0.5, "m/s", "Reel-out speed.", **_NONNEG),
-        "start": _f(0.0, "s", "Time the reel-out starts.", **_NONNEG),
+        "enabled": _b(False, "Whether the main tethers are reeled out during the run.", structural=True),
+        "initial_length": _f(1000.0, "m", "Main tether length when deployment starts.", **_POS, param="deployment_initial_length", differentiable=False),
+        "final_length": _f(10000.0, "m", "Main tether length when deployment ends.", **_POS, param="deployment_final_length", differentiable=False),
+        "speed": _f(0.5, "m/s", "Reel-out speed.", **_NONNEG, param="deployment_speed", differentiable=False),
+        "start": _f(0.0, "s", "Time the reel-out starts.", **_NONNEG, param="deployment_start", differentiable=False),
     },
     "initial": {
-        "state": _s("unstretched", "Start from unstretched tethers or the spinning static equilibrium.", ("unstretched", "equilibrium")),
+        "state": _s("unstretched", "Start from unstretched tethers or the spinning static equilibrium.", ("unstretched", "equilibrium"), structural=True),
     },
     "solver": {
-        "method": _s("dopri8", "Runge-Kutta method (diffrax).", _SOLVERS),
-        "adaptive": _b(True, "Adaptive step size (PID controller) or fixed steps of dt0."),
+        "method": _s("dopri8", "Runge-Kutta method (diffrax).", SOLVER_CLASSES, structural=True),
+        "adaptive": _b(True, "Adaptive step size (PID controller) or fixed steps of dt0.", structural=True),
         "rtol": _f(1e-8, "1", "Relative tolerance of the step-size controller.", lo=0.0, lo_open=True, hi=1.0, hi_open=True),
         "atol": _f(1e-8, "1", "Absolute tolerance of the step-size controller.", **_POS),
         "dt0": _f(0.01, "s", "Initial (or fixed) step size.", **_POS),
-        "max_steps": _i(10_000_000, "1", "Maximum number of solver steps.", lo=1, hi=1e12),
+        "max_steps": _i(10_000_000, "1", "Maximum number of solver steps.", lo=1, hi=1e12, structural=True),
         "constraint_tolerance": _f(1e-10, "1", "Tolerance on the constraint residuals; a saved residual above it is a numerical failure (status 'constraint').", **_POS),
         "slack_time": _f(None, "s", "A main tether slack (all its elements untensioned) at saved times spanning longer than this is a numerical failure (status 'slack'); unset: no check.", optional=True, **_POS),
         "on_failure": _s("stop", "On a slack tether or a constraint residual above tolerance: stop the run, or flag it in attrs['warnings'] and continue.", ("stop", "flag")),
-        "constraint_stabilization": _f(1.0, "1/s", "Baumgarte stabilisation rate of the constraint drift.", **_NONNEG),
-        "tension_model": _s("hard", "Slack tether law: hard max(eps, 0) or a softplus.", ("hard", "smooth")),
-        "smooth_strain_width": _f(1e-7, "1", "Softplus width in strain for the smooth tension model.", **_POS),
+        "constraint_stabilization": _f(1.0, "1/s", "Baumgarte stabilisation rate of the constraint drift.", **_NONNEG, param="constraint_stabilization"),
+        "tension_model": _s("hard", "Slack tether law: hard max(eps, 0), or the smooth ramp (eps + sqrt(eps^2 + w^2)) / 2.", ("hard", "smooth"), structural=True),
+        "smooth_strain_width": _f(1e-7, "1", "Strain width w of the smooth tension ramp.", **_POS, param="smooth_strain_width"),
     },
     "output": {
-        "duration": _f(54000.0, "s", "Simulated time (15 h).", **_POS),
-        "save_interval": _f(60.0, "s", "Interval between saved samples.", **_POS),
+        "duration": _f(54000.0, "s", "Simulated time (15 h).", **_POS, structural=True),
+        "save_interval": _f(60.0, "s", "Interval between saved samples.", **_POS, structural=True),
         "progress": _b(True, "Whether to show a progress bar."),
         "checkpoint_interval": _f(None, "s", "Simulated time between checkpoints; unset: no checkpoints.", optional=True, **_POS),
     },
@@ -416,6 +435,17 @@ def _deploy_direction(v):
             f"deployment.final_length = {dep['final_length']!r} is less than "
             f"deployment.initial_length = {dep['initial_length']!r} with deployment.speed = "
             f"{dep['speed']!r}: tethers are reeled out, so final_length must be >= initial_length"
+        )
+    return None
+
+
+@_rule("deployment.enabled", "initial.state",
+       doc="A deploying sail starts unstretched (initial.state = 'unstretched').")
+def _deploy_start(v):
+    if v["deployment"]["enabled"] and v["initial"]["state"] != "unstretched":
+        return (
+            f"initial.state = {v['initial']['state']!r} with deployment.enabled = true: a deploying sail "
+            "starts unstretched (initial.state must be 'unstretched')"
         )
     return None
 
@@ -838,7 +868,79 @@ def default_config() -> Config:
 # Derived quantities
 
 
-_CONFIGURATION_OFFSET = {"I": -0.5, "II": 0.0, "III": 0.5}
+# --------------------------------------------------------------------------
+# The parameter table: what each key maps to, derived from SCHEMA
+
+PARAM_KEYS: Mapping[str, tuple[str, float]] = MappingProxyType(
+    {d: (key.param, key.factor) for d, key in iter_keys() if key.param}
+)
+"""Dotted key -> ``(Params field, factor)``: ``Params.field = factor * value`` (SI)."""
+
+DIFFERENTIABLE_KEYS: Mapping[str, tuple[str, float]] = MappingProxyType(
+    {d: (key.param, key.factor) for d, key in iter_keys() if key.param and key.kind is float and key.differentiable}
+)
+"""The continuous keys a gradient may be taken with respect to (a subset of :data:`PARAM_KEYS`)."""
+
+STRUCTURAL_KEYS: frozenset[str] = frozenset(d for d, key in iter_keys() if key.structural)
+"""Keys that change array shapes, compiled code paths or the saved times."""
+
+CONFIGURATION_OFFSET: Mapping[str, float] = MappingProxyType({"I": -0.5, "II": 0.0, "III": 0.5})
+"""Spin-plane offset of each hub configuration, in hub heights along Xb."""
+
+
+def aux_chord(hub_radius, main_length, count: int):
+    """Remote-unit to remote-unit chord (m): ``2 (r + L) sin(pi / m)``; floats or traced arrays."""
+    return 2.0 * (hub_radius + main_length) * math.sin(math.pi / count)
+
+
+@dataclass(frozen=True)
+class Derivation:
+    """Which Params fields a config leaves to be derived from others (static, hashable).
+
+    ``aux_chord``: ``aux_length`` is the chord of ``hub_radius`` and
+    ``main_length`` (``aux_tether.length`` unset); ``offset_factor``:
+    ``spin_plane_offset = offset_factor * hub_height`` (``attitude.spin_plane_offset``
+    unset), None when the offset is given.
+    """
+
+    count: int
+    aux_chord: bool
+    offset_factor: float | None
+
+    @classmethod
+    def of(cls, cfg: Config) -> Derivation:
+        """The derivation a config implies."""
+        given = cfg.attitude.spin_plane_offset is not None
+        factor = None if given else CONFIGURATION_OFFSET[cfg.attitude.configuration]
+        return cls(cfg.main_tether.count, cfg.aux_tether.length is None, factor)
+
+    def apply(self, fields: Mapping[str, Any], changed=None) -> dict[str, Any]:
+        """``fields`` (Params field -> float or array) with the derived fields recomputed.
+
+        With ``changed`` (a set of field names), a derived field is recomputed
+        only when one of its inputs changed and it was not set itself, so a
+        value given explicitly wins. Differentiable: the chain rule follows.
+        """
+        out = dict(fields)
+        touched = (lambda *names: True) if changed is None else (lambda *names: any(n in changed for n in names))
+        fixed = set() if changed is None else set(changed)
+        if self.aux_chord and "aux_length" not in fixed and touched("hub_radius", "main_length"):
+            out["aux_length"] = aux_chord(out["hub_radius"], out["main_length"], self.count)
+        if self.offset_factor is not None and "spin_plane_offset" not in fixed and touched("hub_height"):
+            out["spin_plane_offset"] = self.offset_factor * out["hub_height"]
+        return out
+
+
+def param_values(cfg: Config) -> dict[str, float]:
+    """Every Params field (SI floats) of a config, from :data:`PARAM_KEYS` and the :class:`Derivation`.
+
+    Booleans become 1.0 / 0.0; an unset ``control.stop`` is ``inf``.
+    """
+    values = {}
+    for dotted, (field, factor) in PARAM_KEYS.items():
+        raw = cfg[dotted]
+        values[field] = math.inf if raw is None else factor * float(raw)
+    return Derivation.of(cfg).apply(values)
 
 
 def spin_plane_offset(cfg: Config) -> float:
@@ -847,16 +949,9 @@ def spin_plane_offset(cfg: Config) -> float:
     ``attitude.spin_plane_offset`` if set, else by configuration:
     I: -height/2, II: 0, III: +height/2.
     """
-    given = cfg.attitude.spin_plane_offset
-    if given is not None:
-        return float(given)
-    return _CONFIGURATION_OFFSET[cfg.attitude.configuration] * cfg.hub.height
+    return param_values(cfg)["spin_plane_offset"]
 
 
 def aux_length(cfg: Config) -> float:
     """Unstretched auxiliary tether length (m): given, or the chord 2 (r + L) sin(pi/m)."""
-    given = cfg.aux_tether.length
-    if given is not None:
-        return float(given)
-    span = cfg.hub.radius + cfg.main_tether.length
-    return 2.0 * span * math.sin(math.pi / cfg.main_tether.count)
+    return param_values(cfg)["aux_length"]

@@ -1,13 +1,12 @@
 """The E-sail equations of motion: forces, control, constraint solve, accelerations.
 
-The vector field is a chain of small named stages (MODEL.md sections 2-5, 7):
+The vector field is a chain of small named stages (docs/model.md sections 2-5, 7):
 hub kinematics -> tether forces -> environment and thrust -> control ->
 constraint solve -> accelerations. :func:`evaluate` returns every stage's
 result, so the observables reuse exactly what the integrator saw.
 """
 
-from typing import NamedTuple
-
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 
@@ -16,7 +15,7 @@ from .constants import MU_SUN
 from .system import _chain_mass_action, chain_forces, mass_solve, nodes, scatter
 
 
-class State(NamedTuple):
+class State(eqx.Module):
     """Integrator state: coordinates and their rates, each (3, n), relative to the reference orbit."""
 
     q: jax.Array
@@ -62,7 +61,7 @@ def saturate(x, limit, smooth):
     return jnp.clip(x, -limit, limit)
 
 
-class Evaluation(NamedTuple):
+class Evaluation(eqx.Module):
     """Everything computed for one right-hand side (arrays, SI units)."""
 
     accel: jax.Array  # (3, n) coordinate accelerations
@@ -154,7 +153,7 @@ def evaluate(t, state, system):
     """All forces, the constraint solve and the accelerations at time ``t`` (s)."""
     system = system.at(t)
     s, p = system.structure, system.params
-    q, qd = state
+    q, qd = state.q, state.qd
     deployed = system.active
     ref_pos, ref_vel = environment.reference_orbit(t, p.sun_distance, MU_SUN, p.gravity)
 
@@ -264,7 +263,7 @@ def project(state, system, t=0.0):
     ``t`` (s) matters only for a deploying sail, whose mass changes.
     """
     system = system.at(t)
-    q, qd = state
+    q, qd = state.q, state.qd
     minv_hh = system.mass_inv_hub[:, :4]
 
     def correction(p, residual):

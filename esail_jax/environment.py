@@ -1,4 +1,4 @@
-"""Sun, reference orbit and solar wind (MODEL.md section 5).
+"""Sun, reference orbit and solar wind (docs/model.md section 5).
 
 Positions in the simulation are stored relative to a reference point moving
 on the analytic circular Kepler orbit of the initial CM (or on a straight
@@ -9,6 +9,7 @@ gravity, evaluated without cancellation.
 
 import jax.numpy as jnp
 
+from . import precision  # noqa: F401  (float64 on)
 from .constants import AU, ELEMENTARY_CHARGE, PROTON_MASS, VACUUM_PERMITTIVITY
 
 

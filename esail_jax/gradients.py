@@ -61,10 +61,12 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import config as config_mod
+from . import precision
 from .config import Config, ConfigError
-from .constants import AU
+from .integrate import ADJOINTS, Controls, Solution, SolverOptions
+from .model import Model, model_from_config
 from .observables import DIMS
-from .simulate import Controls, SolverOptions, model_from_config, solve
+from .simulate import solve
 from .system import Params, Structure
 
 __all__ = [
@@ -77,43 +79,12 @@ __all__ = [
     "sensitivity",
 ]
 
-# Config key -> (Params field, factor): Params.field = factor * config value.
-CONFIG_KEYS: Mapping[str, tuple[str, float]] = {
-    "hub.mass": ("hub_mass", 1.0),
-    "hub.radius": ("hub_radius", 1.0),
-    "hub.height": ("hub_height", 1.0),
-    "hub.spin_rate": ("spin_rate", 1.0),
-    "main_tether.length": ("main_length", 1.0),
-    "main_tether.youngs_modulus": ("main_youngs_modulus", 1.0),
-    "main_tether.linear_density": ("main_linear_density", 1.0),
-    "main_tether.radius": ("main_radius", 1.0),
-    "main_tether.voltage": ("voltage", 1.0),
-    "main_tether.damping": ("main_damping", 1.0),
-    "aux_tether.youngs_modulus": ("aux_youngs_modulus", 1.0),
-    "aux_tether.linear_density": ("aux_linear_density", 1.0),
-    "aux_tether.radius": ("aux_radius", 1.0),
-    "aux_tether.length": ("aux_length", 1.0),
-    "aux_tether.damping": ("aux_damping", 1.0),
-    "remote_unit.mass": ("remote_unit_mass", 1.0),
-    "attitude.sail_angle_deg": ("sail_angle", math.pi / 180.0),
-    "attitude.spin_plane_offset": ("spin_plane_offset", 1.0),
-    "environment.sun_distance_au": ("sun_distance", AU),
-    "environment.solar_wind_speed": ("solar_wind_speed", 1.0),
-    "environment.electron_density_1au": ("electron_density_1au", 1.0),
-    "environment.electron_temperature_ev": ("electron_temperature_ev", 1.0),
-    "environment.thrust_coefficient": ("thrust_coefficient", 1.0),
-    "control.desired_spin_rate": ("desired_spin_rate", 1.0),
-    "control.gain_hub": ("gain_hub", 1.0),
-    "control.gain_remote": ("gain_remote", 1.0),
-    "control.max_torque": ("max_torque", 1.0),
-    "control.max_force": ("max_force", 1.0),
-    "solver.constraint_stabilization": ("constraint_stabilization", 1.0),
-    "solver.smooth_strain_width": ("smooth_strain_width", 1.0),
-}
+CONFIG_KEYS: Mapping[str, tuple[str, float]] = config_mod.DIFFERENTIABLE_KEYS
+"""Config key -> ``(Params field, factor)`` with ``Params.field = factor * value``: the keys ``wrt`` takes."""
 
 _PARAM_FIELDS = tuple(f.name for f in dataclasses.fields(Params))
 _COMPONENTS = {"axis": "xyz", "axis_inertial": "xyz"}
-_ADJOINTS = ("checkpoint", "forward", "direct")
+_ADJOINTS = tuple(ADJOINTS)
 
 
 def _check_names(wrt: Sequence[str], allow_fields: bool) -> tuple[str, ...]:
@@ -146,18 +117,33 @@ class ObservablesFn(eqx.Module):
 
     Call with a dict ``{name: scalar}`` over :attr:`names` (missing names keep
     their base value). Returns the dict of saved observables, each
-    ``(len(ts), ...)`` (MODEL.md section 9, :data:`esail_jax.observables.DIMS`).
+    ``(len(ts), ...)`` (docs/model.md section 9, :data:`esail_jax.observables.DIMS`).
     """
 
-    structure: Structure = eqx.field(static=True)
-    options: SolverOptions = eqx.field(static=True)
+    model: Model
     names: tuple[str, ...] = eqx.field(static=True)
-    aux_chord: bool = eqx.field(static=True)  # aux length derived from L and r
-    offset_factor: float | None = eqx.field(static=True)  # offset = factor * height
-    params: Params
-    controls: Controls
-    ts: jax.Array
+    derivation: config_mod.Derivation | None = eqx.field(static=True)  # fields derived from others
     base: dict  # name -> float64 scalar, the config's values
+
+    @property
+    def structure(self) -> Structure:
+        return self.model.structure
+
+    @property
+    def options(self) -> SolverOptions:
+        return self.model.options
+
+    @property
+    def params(self) -> Params:
+        return self.model.params
+
+    @property
+    def controls(self) -> Controls:
+        return self.model.controls
+
+    @property
+    def ts(self) -> jax.Array:
+        return self.model.ts
 
     @property
     def values0(self) -> dict:
@@ -169,32 +155,28 @@ class ObservablesFn(eqx.Module):
         unknown = set(values) - set(self.names)
         if unknown:
             raise KeyError(f"not a parameter of this function: {', '.join(sorted(unknown))}")
-        p = self.params
         updates = {}
         for name in self.names:
-            if name not in values:
-                continue
-            v = jnp.asarray(values[name], jnp.float64)
-            field, factor = CONFIG_KEYS.get(name, (name, 1.0))
-            updates[field] = v * factor if factor != 1.0 else v
-        get = lambda field: updates.get(field, getattr(p, field))  # noqa: E731
-        if self.aux_chord and ("main_length" in updates or "hub_radius" in updates):
-            if "aux_length" not in updates:
-                span = get("hub_radius") + get("main_length")
-                updates["aux_length"] = 2.0 * span * math.sin(math.pi / self.structure.count)
-        if self.offset_factor is not None and "hub_height" in updates and "spin_plane_offset" not in updates:
-            updates["spin_plane_offset"] = self.offset_factor * updates["hub_height"]
+            if name in values:
+                field, factor = CONFIG_KEYS.get(name, (name, 1.0))
+                v = jnp.asarray(values[name], jnp.float64)
+                updates[field] = v * factor if factor != 1.0 else v
         if not updates:
-            return p
+            return self.params
+        if self.derivation is not None:
+            current = {f: getattr(self.params, f) for f in _PARAM_FIELDS}
+            derived = self.derivation.apply({**current, **updates}, changed=set(updates))
+            updates.update({f: v for f, v in derived.items() if v is not current[f]})
         fields = list(updates)
-        return eqx.tree_at(lambda q: [getattr(q, f) for f in fields], p, [updates[f] for f in fields])
+        return eqx.tree_at(lambda q: [getattr(q, f) for f in fields], self.params, [updates[f] for f in fields])
 
-    def solve(self, values: Mapping[str, jax.Array]):
-        """The full :func:`esail_jax.simulate.solve` output for ``values``."""
-        return solve(self.structure, self.params_for(values), self.options, self.controls, self.ts)
+    def solve(self, values: Mapping[str, jax.Array]) -> Solution:
+        """The full :func:`esail_jax.simulate.solve` :class:`~esail_jax.integrate.Solution` for ``values``."""
+        model = eqx.tree_at(lambda m: m.params, self.model, self.params_for(values))
+        return solve(model)
 
     def __call__(self, values: Mapping[str, jax.Array]) -> dict:
-        return self.solve(values)[0]
+        return self.solve(values).observables
 
 
 def observables_fn(
@@ -235,23 +217,22 @@ def observables_fn(
     """
     if adjoint not in _ADJOINTS:
         raise ConfigError(f"adjoint = {adjoint!r}: must be one of {', '.join(map(repr, _ADJOINTS))}")
-    aux_chord, offset_factor = False, None
+    precision.require()
+    names = _check_names(wrt, allow_fields=True)
     if isinstance(model, Config):
-        names = _check_names(wrt, allow_fields=True)
-        structure, p, opts, ctl, ts_cfg = model_from_config(model)
-        aux_chord = model.aux_tether.length is None and structure.aux
-        if model.attitude.spin_plane_offset is None:
-            offset_factor = config_mod._CONFIGURATION_OFFSET[model.attitude.configuration]
-        params = p if params is None else params
-        controls = ctl if controls is None else controls
-        options = opts if options is None else options
+        cfg = model
+        built = model_from_config(cfg)
+        derivation = config_mod.Derivation.of(cfg)
+        params = built.params if params is None else params
+        controls = built.controls if controls is None else controls
+        options = built.options if options is None else options
+        structure = built.structure
         if ts is None:
-            ts = ts_cfg
+            ts = built.ts
         elif duration is None:
             duration = float(np.max(np.asarray(ts)))
     elif isinstance(model, Structure):
-        structure = model
-        names = _check_names(wrt, allow_fields=True)
+        cfg, structure, derivation = None, model, None
         bad = [n for n in names if n not in _PARAM_FIELDS]
         if bad:
             raise ConfigError(f"wrt: with a Structure name Params fields, not config keys ({', '.join(bad)})")
@@ -261,7 +242,7 @@ def observables_fn(
         options = SolverOptions() if options is None else options
         if controls is None:
             end = float(np.max(np.asarray(ts))) if duration is None else duration
-            controls = Controls(*(jnp.asarray(x, jnp.float64) for x in (end, 0.01, 1e-8, 1e-8)))
+            controls = Controls(duration=end, dt0=0.01, rtol=1e-8, atol=1e-8)
     else:
         raise TypeError(f"model must be a Config or a Structure, got {type(model).__name__}")
     if duration is not None:
@@ -273,16 +254,12 @@ def observables_fn(
     for name in names:
         field, factor = CONFIG_KEYS.get(name, (name, 1.0))
         value = getattr(params, field) / factor
-        if isinstance(model, Config) and name in CONFIG_KEYS:
-            raw = model[name]
-            if raw is not None:
-                value = float(raw)
+        if cfg is not None and name in CONFIG_KEYS and cfg[name] is not None:
+            value = float(cfg[name])
         base[name] = jnp.asarray(value, jnp.float64)
-    return ObservablesFn(
-        structure=structure, options=options, names=names, aux_chord=aux_chord,
-        offset_factor=offset_factor, params=params, controls=controls,
-        ts=jnp.asarray(ts, jnp.float64), base=base,
-    )
+    model = Model(structure=structure, options=options, params=params, controls=controls,
+                  ts=jnp.asarray(ts, jnp.float64))
+    return ObservablesFn(model=model, names=names, derivation=derivation, base=base)
 
 
 # --------------------------------------------------------------------------

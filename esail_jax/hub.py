@@ -1,4 +1,4 @@
-"""The central spacecraft (hub) in natural coordinates (MODEL.md section 2).
+"""The central spacecraft (hub) in natural coordinates (docs/model.md section 2).
 
 Hub coordinates are four "points" stored as columns of a ``(3, 4)`` array
 ``p = [p_i, p_j, u, v]``: the CM ``p_i``, a second axis point
@@ -9,6 +9,8 @@ matrix (7) exact; the constraints use the same ``d``.
 """
 
 import jax.numpy as jnp
+
+from . import precision  # noqa: F401  (float64 on)
 
 
 def natural_coefficients(x, y, z, d):

@@ -1,4 +1,4 @@
-"""Initial states (MODEL.md section 6): unstretched rigid spin, or spinning equilibrium.
+"""Initial states (docs/model.md section 6): unstretched rigid spin, or spinning equilibrium.
 
 Body frame at t = 0: ``Xb = [cos a, sin a, 0]`` (the sun line turned by the
 sail angle ``a`` about ``Zs``), ``Yb = Zs x Xb``, ``Zb = Zs``. Main tether

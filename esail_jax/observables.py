@@ -1,4 +1,4 @@
-"""What a run reports at each saved time (MODEL.md section 9).
+"""What a run reports at each saved time (docs/model.md section 9).
 
 :func:`observe` maps one state to a dict of named arrays (SI units, body-frame
 quantities in the hub frame ``ObXbYbZb``); :data:`UNITS` and :data:`DIMS`
@@ -128,7 +128,7 @@ def _relative_potential_many(ref, x):
 def energy(ev, state, system):
     """Total mechanical energy (J) less the reference orbit's constant part."""
     s, p = system.structure, system.params
-    q, qd = state
+    q, qd = state.q, state.qd
     kinetic = 0.5 * jnp.sum(qd * system.mass_action(qd))
     momentum = qd @ system.first_moments
     sw = system.smooth_width
@@ -153,7 +153,7 @@ def energy(ev, state, system):
 
 def angular_momentum(state, system):
     """Angular momentum (3,) about the system CM: ``sum_ab M_ab q_a x q'_b - m x_cm x v_cm``."""
-    q, qd = state
+    q, qd = state.q, state.qd
     h = jnp.sum(jnp.cross(q, system.mass_action(qd), axis=0), axis=1)
     mtot = jnp.sum(system.first_moments * _point_mask(system))
     x_cm = q @ system.first_moments / mtot
@@ -179,7 +179,7 @@ def observe(t, state, system):
     ev = evaluate(t, state, system)
     system = system.at(t)
     s, p = system.structure, system.params
-    q, qd = state
+    q, qd = state.q, state.qd
     a = hub.frame(ev.hub, system.d)
     cm = ev.hub[:, 0]
     ref0 = jnp.stack([p.sun_distance, 0.0, 0.0])

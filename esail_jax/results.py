@@ -59,7 +59,7 @@ def write_dataset(ds, path):
 
 def write_checkpoint(ds, state, t, path):
     """Write a checkpoint: the results so far, the state ``(q, qd)`` at ``t`` (s), atomically."""
-    q, qd = (np.asarray(x) for x in state)
+    q, qd = np.asarray(state.q), np.asarray(state.qd)
     dims = ("state_axis", "coordinate")
     ckpt = ds.assign(
         state_q=(dims, q, {"units": "m", "long_name": "generalized coordinates at checkpoint_time"}),

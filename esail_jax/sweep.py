@@ -33,9 +33,12 @@ Blocks are the unit of results: a member's output depends only on its block,
 never on the number of devices or workers, so a sweep gives the same numbers
 on one device, on four, or on a cluster.
 
-Structural keys (those that change :class:`esail_jax.system.Structure`,
-:class:`esail_jax.simulate.SolverOptions` or the saved times) are refused
-with a message; run one sweep per structure.
+Structural keys (``config.STRUCTURAL_KEYS``: those that change
+:class:`esail_jax.system.Structure`, :class:`esail_jax.integrate.SolverOptions`
+or the saved times) are refused with a message; run one sweep per structure.
+Every member's saved observables go through the same failure checks as a
+single run (:mod:`esail_jax.failures`: non-finite saves, ``solver.slack_time``,
+``solver.constraint_tolerance``), each with its own status.
 """
 
 from __future__ import annotations
@@ -43,42 +46,34 @@ from __future__ import annotations
 import builtins
 import dataclasses
 import functools
-import inspect
 import itertools
 import json
 import math
 import time
 from collections.abc import Mapping, Sequence
 
-import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from . import config as config_mod
-from . import initial
-from .config import Config, ConfigError
+from . import initial, precision
+from .config import STRUCTURAL_KEYS, Config, ConfigError
 from .dynamics import project, vector_field
+from .failures import FailureMonitor, settle
+from .integrate import STATUS, Controls, integrate, jump_times, status_code
+from .model import Model, model_from_config
 from .observables import DESCRIPTIONS, DIMS, UNITS, observe
-from .simulate import SOLVERS, Controls, model_from_config, solve
+from .simulate import solve
 from .system import Params, assemble
+from ._callable import make_callable
 
-__all__ = ["STATUS", "STRUCTURAL_KEYS", "SweepPlan", "plan_sweep", "solve_block", "sweep"]
+__all__ = ["STATUS", "STRUCTURAL_KEYS", "BlockResult", "SweepPlan", "plan_sweep", "solve_block", "sweep"]
 
 MODES = ("shared", "independent")
 
-STATUS = ("ok", "max_steps", "nonfinite", "failed")
-_OK, _MAX_STEPS, _NONFINITE, _FAILED = range(4)
-
-STRUCTURAL_KEYS = frozenset({
-    "main_tether.count", "main_tether.elements", "main_tether.mass_matrix",
-    "aux_tether.enabled", "aux_tether.elements", "aux_tether.mass_matrix", "deployment.enabled",
-    "control.mode", "control.saturation", "initial.state",
-    "solver.method", "solver.adaptive", "solver.max_steps", "solver.tension_model",
-    "output.duration", "output.save_interval",
-})
-"""Keys that change array shapes, compiled code paths or the saved times."""
+_NONFINITE = STATUS.index("nonfinite")
 
 _SHARED_STEP_KEYS = frozenset({"solver.rtol", "solver.atol", "solver.dt0"})
 """Keys a ``"shared"`` block cannot vary: its members share one step-size controller."""
@@ -180,11 +175,13 @@ def plan_sweep(cfg: Config, vary: Mapping[str, Sequence], *, zip: bool = False, 
             raise ConfigError(f"{err} (sweep member {i}: {where})") from None
         configs.append(member)
         models.append(model_from_config(member))
-    structure, _, options, controls0, ts = models[0]
-    for i, (s, _, o, c, t) in enumerate(models):
-        if s != structure or o != options or t.shape != ts.shape or not np.array_equal(t, ts):
+    first = models[0]
+    structure, options, controls0, ts = first.structure, first.options, first.controls, first.ts
+    for i, m in enumerate(models):
+        if m.structure != structure or m.options != options or m.ts.shape != ts.shape or not np.array_equal(m.ts, ts):
             raise ConfigError(f"sweep member {i} changes the model structure or the saved times; run one sweep per structure")
-        if mode == "shared" and any(float(getattr(c, f)) != float(getattr(controls0, f)) for f in ("duration", "dt0", "rtol", "atol")):
+        if mode == "shared" and any(float(getattr(m.controls, f)) != float(getattr(controls0, f))
+                                    for f in ("duration", "dt0", "rtol", "atol")):
             raise ConfigError(f"sweep member {i} changes the integrator controls, which a mode='shared' block shares")
     if mode == "shared" and getattr(structure, "deployment", False):
         raise ConfigError("sweep: deployment.enabled = true is not supported in mode='shared'; use mode='independent'")
@@ -198,8 +195,8 @@ def plan_sweep(cfg: Config, vary: Mapping[str, Sequence], *, zip: bool = False, 
             if _same_model(alone, base_model):
                 raise ConfigError(f"sweep key {key} has no effect on the simulated model in this version")
             break
-    stacked = _stack([m[1] for m in models])
-    stacked_controls = _stack([m[3] for m in models])
+    stacked = _stack([m.params for m in models])
+    stacked_controls = _stack([m.controls for m in models])
     options = dataclasses.replace(options, progress=False)
     return SweepPlan(cfg, keys, tuple(rows), bool(zip), mode, tuple(configs), structure, options,
                      stacked, stacked_controls, np.asarray(ts, float))
@@ -211,7 +208,7 @@ def _differs(a, b) -> bool:
 
 
 def _same_model(a, b) -> bool:
-    la, lb = jax.tree.leaves((a[1], a[3])), jax.tree.leaves((b[1], b[3]))
+    la, lb = jax.tree.leaves((a.params, a.controls)), jax.tree.leaves((b.params, b.controls))
     return all(np.array_equal(np.asarray(x), np.asarray(y)) for x, y in builtins.zip(la, lb))
 
 
@@ -225,6 +222,20 @@ def _take(tree, index):
 
 # --------------------------------------------------------------------------
 # The batched core: one block of members on one device
+
+
+class BlockResult(eqx.Module):
+    """What a block of B members returns (arrays, or numpy once on the host).
+
+    ``observables``: dict name -> (B, time, ...); ``t_end`` (B,) s the time
+    each member reached; ``code`` (B,) its solver outcome, an index into
+    :data:`STATUS`; ``steps`` (B,) solver steps (the block's, in mode ``"shared"``).
+    """
+
+    observables: dict
+    t_end: jax.Array
+    code: jax.Array
+    steps: jax.Array
 
 
 def _bcast(mask, x):
@@ -269,54 +280,35 @@ def _zero_nonfinite(x):
     return x
 
 
-_PROJECT_TAKES_TIME = len(inspect.signature(project).parameters) >= 3
+def freeze_or_project(t0, t1, y0, y1, y_error, args, solver_state):
+    """After-step hook of a ``"shared"`` block ``((B,) State, t_dead (B,))``: project, or freeze a failing member.
 
-
-def _project(state, system, t):
-    """:func:`esail_jax.dynamics.project` at time ``t`` (older versions take no time)."""
-    return project(state, system, t) if _PROJECT_TAKES_TIME else project(state, system)
-
-
-@functools.cache
-def _shared_solver(method):
-    """diffrax's ``method`` on a block state ``((B,) State, t_dead (B,))``, projected, with member freezing.
-
-    After the Runge-Kutta step every member is projected onto its hub
-    constraints. A live member whose new state or error is non-finite makes
-    the step fail (infinite error: the step is retried smaller) unless the
-    step is already below ``floor`` (``args[1]``), in which case that member
-    is frozen at its last state and its ``t_dead`` set; a frozen member's
-    error is zero, so it never holds the others back.
+    Every member is projected onto its hub constraints. A live member whose
+    new state or error is non-finite makes the step fail (infinite error:
+    the step is retried smaller) unless the step is already below ``floor``
+    (``args[1]``), in which case that member is frozen at its last state and
+    its ``t_dead`` set; a frozen member's error is zero, so it never holds
+    the others back.
     """
-    base = SOLVERS[method]
-
-    def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
-        y1, y_error, dense, solver_state, result = base.step(self, terms, t0, t1, y0, args, solver_state, made_jump)
-        systems, floor = args
-        state0, dead0 = y0
-        state1 = jax.vmap(functools.partial(_project, t=t1), in_axes=(0, 0))(y1[0], systems)
-        alive = ~jnp.isfinite(dead0)
-        ok = _member_finite(state1) & _member_finite(y_error[0])
-        keep = alive & ok
-        retry = alive & ~ok & ((t1 - t0) > floor)
-        kill = alive & ~ok & ~retry
-        state1 = _where_member(keep, state1, state0)
-        error = jax.tree.map(
-            lambda e: jnp.where(_bcast(keep, e), e, jnp.where(_bcast(retry, e), jnp.inf, 0.0)), y_error[0]
-        )
-        dead1 = jnp.where(kill, t0, dead0)
-        solver_state = jax.tree.map(_zero_nonfinite, solver_state)
-        return (state1, dead1), (error, jnp.zeros_like(dead0)), dense, solver_state, result
-
-    return type(f"Shared{base.__name__}", (base,), {"step": step})
-
-
-def _codes(result):
-    return jnp.where(
-        result == diffrax.RESULTS.successful, _OK,
-        jnp.where(result == diffrax.RESULTS.max_steps_reached, _MAX_STEPS,
-                  jnp.where(result == diffrax.RESULTS.event_occurred, _NONFINITE, _FAILED)),
+    systems, floor = args
+    state0, dead0 = y0
+    state1 = jax.vmap(project, in_axes=(0, 0, None))(y1[0], systems, t1)
+    alive = ~jnp.isfinite(dead0)
+    ok = _member_finite(state1) & _member_finite(y_error[0])
+    keep = alive & ok
+    retry = alive & ~ok & ((t1 - t0) > floor)
+    kill = alive & ~ok & ~retry
+    state1 = _where_member(keep, state1, state0)
+    error = jax.tree.map(
+        lambda e: jnp.where(_bcast(keep, e), e, jnp.where(_bcast(retry, e), jnp.inf, 0.0)), y_error[0]
     )
+    dead1 = jnp.where(kill, t0, dead0)
+    solver_state = jax.tree.map(_zero_nonfinite, solver_state)
+    return (state1, dead1), (error, jnp.zeros_like(dead0)), solver_state
+
+
+def _observe_block(t, y, args):
+    return jax.vmap(observe, in_axes=(None, 0, 0))(t, y[0], args[0])
 
 
 def _block_shared(structure, options, params, controls, ts):
@@ -326,40 +318,29 @@ def _block_shared(structure, options, params, controls, ts):
     systems = jax.lax.map(lambda p: assemble(structure, p), params)
     state0 = jax.lax.map(lambda s: initial.start(s, options.initial_state), systems)
     size = jax.tree.leaves(params)[0].shape[0]
-    duration = controls.duration[0]
-    if options.adaptive:
-        jumps = None
-        if structure.control_mode != "none":
-            stop = jnp.where(jnp.isfinite(params.control_stop), params.control_stop, 0.0)
-            jumps = jnp.sort(jnp.concatenate([params.control_start, stop]))
-        controller = diffrax.PIDController(
-            rtol=controls.rtol[0], atol=controls.atol[0], norm=_shared_norm, jump_ts=jumps
-        )
-    else:
-        controller = diffrax.ConstantStepSize()
-    saveat = diffrax.SaveAt(subs=[
-        diffrax.SubSaveAt(ts=ts, fn=lambda t, y, args: jax.vmap(observe, in_axes=(None, 0, 0))(t, y[0], args[0])),
-        diffrax.SubSaveAt(t1=True),
-    ])
-    sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(_shared_field), _shared_solver(options.method)(),
-        t0=0.0, t1=duration, dt0=controls.dt0[0], y0=(state0, jnp.full((size,), jnp.inf)),
-        args=(systems, _KILL_FLOOR * duration), saveat=saveat, stepsize_controller=controller,
-        max_steps=options.max_steps, throw=False,
+    shared = jax.tree.map(lambda x: x[0], controls)  # the members share duration, dt0 and tolerances
+    duration = shared.duration
+    sol = integrate(
+        _shared_field, (state0, jnp.full((size,), jnp.inf)), (systems, _KILL_FLOOR * duration),
+        0.0, duration, ts, _observe_block, options=options, controls=shared,
+        jumps=jump_times(structure, params) if options.adaptive else None,
+        after=freeze_or_project, norm=_shared_norm, stop_on_nonfinite=False,
     )
-    obs, final = sol.ys
-    obs = {k: jnp.moveaxis(v, 0, 1) for k, v in obs.items()}
-    t_dead = final[1][0]
+    obs = {k: jnp.moveaxis(v, 0, 1) for k, v in sol.observables.items()}
+    t_dead = sol.final[1]
     killed = jnp.isfinite(t_dead)
-    t_end = jnp.where(killed, t_dead, sol.ts[1][0])
-    code = jnp.where(killed, _NONFINITE, _codes(sol.result))
+    t_end = jnp.where(killed, t_dead, sol.t_end)
+    code = jnp.where(killed, _NONFINITE, status_code(sol.result))
     steps = jnp.broadcast_to(sol.stats["num_steps"], (size,))
-    return obs, t_end, code, steps
+    return BlockResult(obs, t_end, code, steps)
 
 
 def _block_independent(structure, options, params, controls, ts):
-    obs, _, t_end, result, stats = jax.vmap(lambda p, c: solve(structure, p, options, c, ts))(params, controls)
-    return obs, t_end, _codes(result), stats["num_steps"]
+    def member(p, c):
+        return solve(Model(structure=structure, options=options, params=p, controls=c, ts=ts))
+
+    sol = jax.vmap(member)(params, controls)
+    return BlockResult(sol.observables, sol.t_end, status_code(sol.result), sol.stats["num_steps"])
 
 
 def _block(structure, options, mode, params, controls, ts):
@@ -373,8 +354,7 @@ def solve_block(structure, options, mode, params, controls, ts):
     """Integrate one block of members on one device.
 
     ``params`` and ``controls`` are stacked (every leaf ``(B,)``), ``ts`` the
-    saved times. Returns ``(observables dict name -> (B, time, ...), t_end
-    (B,), status code (B,) (an index into :data:`STATUS`), steps (B,))``.
+    saved times. Returns a :class:`BlockResult`.
     One compile per (structure, options, mode, B).
     """
     return _block(structure, options, mode, params, controls, ts)
@@ -532,6 +512,7 @@ def sweep(
     Raises:
         ConfigError: bad sweep input (see :func:`plan_sweep`), before any compile.
     """
+    precision.require()
     plan = plan_sweep(cfg, vary, zip=zip, mode=mode)
     start = time.perf_counter()
     if cluster is not None:
@@ -630,16 +611,6 @@ def _local_device_count():
 # Results
 
 
-def _messages(code, t_end, duration):
-    if code == _MAX_STEPS:
-        return f"the solver reached solver.max_steps before t = {duration:g} s (stopped at t = {t_end:.6g} s)"
-    if code == _NONFINITE:
-        return f"the state became non-finite at t = {t_end:.6g} s"
-    if code == _FAILED:
-        return f"the solver failed at t = {t_end:.6g} s"
-    return "the run completed"
-
-
 def _coordinate(key, values):
     kind = config_mod.SCHEMA[key.split(".")[0]][key.split(".")[1]].kind
     if kind is bool:
@@ -656,7 +627,7 @@ def _dataset(plan, out, chunk, n_devices, wall):
 
     from .results import _version
 
-    obs, t_end, codes, steps = out
+    obs, t_end, codes, steps = out.observables, out.t_end, out.code, out.steps
     ts = plan.ts
     duration = float(plan.controls.duration[0])
     n = plan.size
@@ -664,30 +635,19 @@ def _dataset(plan, out, chunk, n_devices, wall):
     data = {}
     masked = {k: np.array(v, np.float64) for k, v in obs.items()}
     for i in range(n):
-        code, te = int(codes[i]), float(t_end[i])
-        keep = ts <= te * (1 + 1e-12) + 1e-12
-        finite = np.ones(len(ts), bool)
+        te = float(t_end[i])
+        reached = int(np.sum(ts <= te * (1 + 1e-12) + 1e-12))
+        mine = {k: v[i, :reached] for k, v in masked.items()}
+        kept, st, msg = settle(ts[:reached], mine, STATUS[int(codes[i])], te, duration, FailureMonitor(plan.configs[i]))
         for v in masked.values():
-            finite &= np.all(np.isfinite(v[i].reshape(len(ts), -1)), axis=1)
-        bad = keep & ~finite
-        if bad.any():
-            keep &= np.arange(len(ts)) < int(np.argmax(bad))
-            if code == _OK:
-                code = _NONFINITE
-                msg = f"non-finite observables from t = {ts[bad][0]:.6g} s"
-            else:
-                msg = _messages(code, te, duration)
-        else:
-            msg = _messages(code, te, duration)
-        for v in masked.values():
-            v[i][~keep] = np.nan
-        status.append(STATUS[code])
+            v[i, kept:] = np.nan
+        status.append(st)
         message.append(msg)
     for name, value in masked.items():
         data[name] = (("sweep", "time") + DIMS[name], value,
                       {"units": UNITS[name], "long_name": DESCRIPTIONS[name]})
-    data["status"] = ("sweep", np.asarray(status, object), {"long_name": f"member status ({', '.join(STATUS)})"})
-    data["message"] = ("sweep", np.asarray(message, object), {"long_name": "what happened to the member"})
+    data["status"] = ("sweep", np.asarray(status, object), {"units": "1", "long_name": f"member status ({', '.join(STATUS)})"})
+    data["message"] = ("sweep", np.asarray(message, object), {"units": "1", "long_name": "what happened to the member"})
     data["t_end"] = ("sweep", np.asarray(t_end, np.float64), {"units": "s", "long_name": "time the member reached"})
     data["num_steps"] = ("sweep", np.asarray(steps, np.int64),
                          {"units": "1", "long_name": "solver steps (of the member's block in mode 'shared')"})
@@ -718,3 +678,6 @@ def _dataset(plan, out, chunk, n_devices, wall):
         "wall_time": float(wall),
     }
     return xr.Dataset(data, coords=coords, attrs=attrs)
+
+
+make_callable(__name__)  # es.sweep(...) calls sweep() above

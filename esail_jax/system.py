@@ -13,7 +13,7 @@ Generalized coordinates ``Q`` (3, n), xyz first, columns in this order:
 the hub's four NCF points ``[p_i, p_j, u, v]``; the free nodes ``1..Ne`` of
 each main tether (tether-major; node ``Ne`` carries the remote unit); the
 interior nodes ``1..Na-1`` of each auxiliary tether. Anchor nodes are
-eliminated exactly, ``x_{i,0} = p @ c_i`` (MODEL.md section 4), and aux end
+eliminated exactly, ``x_{i,0} = p @ c_i`` (docs/model.md section 4), and aux end
 nodes are the remote-unit nodes, so ``M`` is constant and ``kron(M, I3)``.
 Positions are relative to the reference orbit (`esail_jax.environment`).
 """
@@ -24,8 +24,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-from . import hub, tether
-from .constants import AU
+from . import config, hub, precision, tether  # noqa: F401  (precision: float64 on)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -58,48 +57,60 @@ def _array(x):
     return jnp.asarray(x, dtype=jnp.float64)
 
 
-class Params(eqx.Module):
-    """Continuous parameters (SI; angles in rad), every one a float64 array."""
+_DEFAULTS = config.param_values(config.default_config())
 
-    hub_mass: jax.Array = eqx.field(converter=_array, default=1000.0)
-    hub_radius: jax.Array = eqx.field(converter=_array, default=1.0)
-    hub_height: jax.Array = eqx.field(converter=_array, default=1.0)
-    spin_rate: jax.Array = eqx.field(converter=_array, default=0.004)
-    main_length: jax.Array = eqx.field(converter=_array, default=10_000.0)
-    main_youngs_modulus: jax.Array = eqx.field(converter=_array, default=70e9)
-    main_linear_density: jax.Array = eqx.field(converter=_array, default=1.155e-5)
-    main_radius: jax.Array = eqx.field(converter=_array, default=3.69e-5)
-    voltage: jax.Array = eqx.field(converter=_array, default=20e3)
-    main_damping: jax.Array = eqx.field(converter=_array, default=0.0)
-    aux_youngs_modulus: jax.Array = eqx.field(converter=_array, default=2.5e9)
-    aux_linear_density: jax.Array = eqx.field(converter=_array, default=2.705e-4)
-    aux_radius: jax.Array = eqx.field(converter=_array, default=2.462e-5)
-    aux_length: jax.Array = eqx.field(converter=_array, default=5176.6)
-    aux_damping: jax.Array = eqx.field(converter=_array, default=0.0)
-    remote_unit_mass: jax.Array = eqx.field(converter=_array, default=1.5)
-    sail_angle: jax.Array = eqx.field(converter=_array, default=0.0)
-    spin_plane_offset: jax.Array = eqx.field(converter=_array, default=0.0)
-    sun_distance: jax.Array = eqx.field(converter=_array, default=AU)
-    solar_wind_speed: jax.Array = eqx.field(converter=_array, default=4e5)
-    electron_density_1au: jax.Array = eqx.field(converter=_array, default=7.3e6)
-    electron_temperature_ev: jax.Array = eqx.field(converter=_array, default=12.0)
-    thrust_coefficient: jax.Array = eqx.field(converter=_array, default=11.74)
-    gravity: jax.Array = eqx.field(converter=_array, default=1.0)
-    thrust: jax.Array = eqx.field(converter=_array, default=1.0)
-    temperature_scaling: jax.Array = eqx.field(converter=_array, default=0.0)
-    desired_spin_rate: jax.Array = eqx.field(converter=_array, default=0.0045)
-    gain_hub: jax.Array = eqx.field(converter=_array, default=0.0)
-    gain_remote: jax.Array = eqx.field(converter=_array, default=0.0)
-    max_torque: jax.Array = eqx.field(converter=_array, default=0.01)
-    max_force: jax.Array = eqx.field(converter=_array, default=0.01)
-    control_start: jax.Array = eqx.field(converter=_array, default=0.0)
-    control_stop: jax.Array = eqx.field(converter=_array, default=jnp.inf)
-    deployment_initial_length: jax.Array = eqx.field(converter=_array, default=1000.0)
-    deployment_final_length: jax.Array = eqx.field(converter=_array, default=10_000.0)
-    deployment_speed: jax.Array = eqx.field(converter=_array, default=0.5)
-    deployment_start: jax.Array = eqx.field(converter=_array, default=0.0)
-    constraint_stabilization: jax.Array = eqx.field(converter=_array, default=1.0)
-    smooth_strain_width: jax.Array = eqx.field(converter=_array, default=1e-7)
+
+def _param(field):
+    """A Params field: a float64 array leaf whose default is the default config's value."""
+    return eqx.field(converter=_array, default=_DEFAULTS[field])
+
+
+class Params(eqx.Module):
+    """Continuous parameters (SI; angles in rad), every one a float64 array.
+
+    Each field is set by one config key (``config.PARAM_KEYS``) or derived
+    (``config.Derivation``); the defaults are those of the default config.
+    """
+
+    hub_mass: jax.Array = _param("hub_mass")
+    hub_radius: jax.Array = _param("hub_radius")
+    hub_height: jax.Array = _param("hub_height")
+    spin_rate: jax.Array = _param("spin_rate")
+    main_length: jax.Array = _param("main_length")
+    main_youngs_modulus: jax.Array = _param("main_youngs_modulus")
+    main_linear_density: jax.Array = _param("main_linear_density")
+    main_radius: jax.Array = _param("main_radius")
+    voltage: jax.Array = _param("voltage")
+    main_damping: jax.Array = _param("main_damping")
+    aux_youngs_modulus: jax.Array = _param("aux_youngs_modulus")
+    aux_linear_density: jax.Array = _param("aux_linear_density")
+    aux_radius: jax.Array = _param("aux_radius")
+    aux_length: jax.Array = _param("aux_length")
+    aux_damping: jax.Array = _param("aux_damping")
+    remote_unit_mass: jax.Array = _param("remote_unit_mass")
+    sail_angle: jax.Array = _param("sail_angle")
+    spin_plane_offset: jax.Array = _param("spin_plane_offset")
+    sun_distance: jax.Array = _param("sun_distance")
+    solar_wind_speed: jax.Array = _param("solar_wind_speed")
+    electron_density_1au: jax.Array = _param("electron_density_1au")
+    electron_temperature_ev: jax.Array = _param("electron_temperature_ev")
+    thrust_coefficient: jax.Array = _param("thrust_coefficient")
+    gravity: jax.Array = _param("gravity")
+    thrust: jax.Array = _param("thrust")
+    temperature_scaling: jax.Array = _param("temperature_scaling")
+    desired_spin_rate: jax.Array = _param("desired_spin_rate")
+    gain_hub: jax.Array = _param("gain_hub")
+    gain_remote: jax.Array = _param("gain_remote")
+    max_torque: jax.Array = _param("max_torque")
+    max_force: jax.Array = _param("max_force")
+    control_start: jax.Array = _param("control_start")
+    control_stop: jax.Array = _param("control_stop")
+    deployment_initial_length: jax.Array = _param("deployment_initial_length")
+    deployment_final_length: jax.Array = _param("deployment_final_length")
+    deployment_speed: jax.Array = _param("deployment_speed")
+    deployment_start: jax.Array = _param("deployment_start")
+    constraint_stabilization: jax.Array = _param("constraint_stabilization")
+    smooth_strain_width: jax.Array = _param("smooth_strain_width")
 
 
 class System(eqx.Module):
@@ -146,9 +157,9 @@ class System(eqx.Module):
         return mass_action(q, self.mass_parts())
 
     def mass_parts(self):
-        """What :func:`mass_action` needs: ``(structure, params, d, anchors, l0_main, l0_aux, ru, reel, active)``."""
-        return (self.structure, self.params, self.d, self.anchor_coeffs, self.l0_main, self.l0_aux,
-                self.ru_mass, self.reel_mass, self.node_active)
+        """What :func:`mass_action` needs, as a :class:`MassParts`."""
+        return MassParts(self.structure, self.params, self.d, self.anchor_coeffs, self.l0_main, self.l0_aux,
+                         self.ru_mass, self.reel_mass, self.node_active)
 
     @property
     def active(self):
@@ -253,27 +264,45 @@ def _chain_mass_action(x, l0, rho, lumped):
     return chain_forces(fa, fb)
 
 
+class MassParts(eqx.Module):
+    """What the mass matrix is built from: hub, element rest lengths and point masses.
+
+    Rest lengths (m), point masses (kg) or, for the time derivative of a
+    deploying sail's mass matrix, their rates (m/s, kg/s).
+    """
+
+    structure: Structure = eqx.field(static=True)
+    params: Params
+    d: jax.Array  # hub axis-point distance (m)
+    anchor_coeffs: jax.Array  # (4, m)
+    l0_main: jax.Array  # (m, Ne)
+    l0_aux: jax.Array  # (m_aux, Na)
+    ru_mass: jax.Array  # (m,)
+    reel_mass: jax.Array  # (m,)
+    node_active: jax.Array  # (Ne+1,)
+
+
 def mass_action(q, parts, hub_mass=None, dummy=True):
     """Kinetic-energy bilinear form: ``M @ q`` (k, n) assembled element by element.
 
-    ``parts`` as :meth:`System.mass_parts`; the reel is a point mass at each
+    ``parts`` a :class:`MassParts`; the reel is a point mass at each
     anchor, and reeled nodes get a unit dummy mass (zero force keeps them still).
     ``hub_mass`` overrides the hub's (0 with rates for lengths and masses
     gives the time derivative of ``M``); ``dummy=False`` leaves reeled nodes massless.
     """
-    s, p, d, anchor_coeffs, l0_main, l0_aux, ru_mass, reel_mass, node_active = parts
-    active = node_active if s.deployment else None
+    s, p, d, anchor_coeffs = parts.structure, parts.params, parts.d, parts.anchor_coeffs
+    active = parts.node_active if s.deployment else None
     ph, main, aux = nodes(q, s, anchor_coeffs, active)
     f_hub = ph @ hub.mass_matrix(p.hub_mass if hub_mass is None else hub_mass, p.hub_radius, p.hub_height, d)
-    f_main = _chain_mass_action(main, l0_main, p.main_linear_density, s.main_lumped)
-    f_main = f_main.at[:, :, -1].add(ru_mass * main[:, :, -1])
+    f_main = _chain_mass_action(main, parts.l0_main, p.main_linear_density, s.main_lumped)
+    f_main = f_main.at[:, :, -1].add(parts.ru_mass * main[:, :, -1])
     if s.aux:
-        f_aux = _chain_mass_action(aux, l0_aux, p.aux_linear_density, s.aux_lumped)
+        f_aux = _chain_mass_action(aux, parts.l0_aux, p.aux_linear_density, s.aux_lumped)
     else:
         f_aux = jnp.zeros_like(aux)
     if active is None:
         return scatter(f_hub, f_main, f_aux, s, anchor_coeffs)
-    f_main = f_main.at[:, :, 0].add(reel_mass * main[:, :, 0])
+    f_main = f_main.at[:, :, 0].add(parts.reel_mass * main[:, :, 0])
     out = scatter(f_hub, f_main, f_aux, s, anchor_coeffs, active)
     k, m, ne = q.shape[0], s.count, s.main_elements
     if not dummy:
@@ -284,7 +313,7 @@ def mass_action(q, parts, hub_mass=None, dummy=True):
 
 def _first_moments(parts):
     """First moments (n,) kg: ``M`` applied to a unit translation of every position coordinate."""
-    n = parts[0].n_points
+    n = parts.structure.n_points
     return mass_action(jnp.ones((1, n)).at[0, 2:4].set(0.0), parts, dummy=False)[0]
 
 
@@ -315,11 +344,6 @@ def mass_solve(system, f):
     if system.structure.deployment:
         return ((f @ system.mass_inv) / (1.0 + system.tau * system.mass_rates)) @ system.mass_inv.T
     return f @ system.mass_inv
-
-
-def dense_mass(system):
-    """The reduced mass matrix (n, n) kg, assembled densely (for tests and diagnostics)."""
-    return system.mass_action(jnp.eye(system.structure.n_points))
 
 
 class Segment(eqx.Module):
@@ -358,7 +382,7 @@ def deployed_chain(structure, params, length, active):
 
 def chord(structure, params, length):
     """RU-to-RU chord (m) of main tethers of ``length``: ``2 (r + L) sin(pi / m)``."""
-    return 2.0 * (params.hub_radius + length) * jnp.sin(jnp.pi / structure.count)
+    return config.aux_chord(params.hub_radius, length, structure.count)
 
 
 def assemble(structure, params, segment=None):
@@ -402,12 +426,12 @@ def assemble(structure, params, segment=None):
         ru_mass, reel_mass = zeros_m + p.remote_unit_mass, zeros_m
         ru_mass_rate, reel_mass_rate = zeros_m, zeros_m
         t_ref = jnp.zeros(())
-    parts = (s, p, d, coeffs, l0_main, l0_aux, ru_mass, reel_mass, node_active)
+    parts = MassParts(s, p, d, coeffs, l0_main, l0_aux, ru_mass, reel_mass, node_active)
     eye = jnp.eye(n)
     mass = mass_action(eye, parts)
     mass = 0.5 * (mass + mass.T)
     if s.deployment:
-        rate_parts = (s, p, d, coeffs, l0_main_rate, l0_aux_rate, ru_mass_rate, reel_mass_rate, node_active)
+        rate_parts = MassParts(s, p, d, coeffs, l0_main_rate, l0_aux_rate, ru_mass_rate, reel_mass_rate, node_active)
         rate = mass_action(eye, rate_parts, hub_mass=0.0, dummy=False)
         rate = 0.5 * (rate + rate.T)
         chol = jnp.linalg.cholesky(mass)

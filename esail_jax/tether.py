@@ -1,4 +1,4 @@
-"""Nodal-position finite elements of a tether (MODEL.md section 3).
+"""Nodal-position finite elements of a tether (docs/model.md section 3).
 
 Every function here is the kernel of ONE two-node rod element: node
 positions ``xa, xb`` (3,) m, velocities ``va, vb`` (3,) m/s, unstretched
@@ -10,12 +10,8 @@ its batched dot products, which are slow on XLA:CPU.
 """
 
 import jax.numpy as jnp
-import numpy as np
 
-# Two-point Gauss-Legendre rule on s in [0, 1] (exact for cubics); numpy
-# float64 so that the rule does not depend on when x64 is switched on.
-GAUSS_S = np.array([0.5 - 0.5 / 3**0.5, 0.5 + 0.5 / 3**0.5])
-GAUSS_W = np.array([0.5, 0.5])
+from . import precision  # noqa: F401  (float64 on)
 
 
 def _dot(a, b):
@@ -106,17 +102,3 @@ def tension(xa, xb, va, vb, l0, ea, damping, smooth_width=None):
     d = xb - xa
     return n * jnp.sqrt(_dot(d, d)) / l0
 
-
-def gauss_points(xa, xb):
-    """The 2 Gauss points (3, ..., 2) on straight elements ``xa -> xb`` (3, ...)."""
-    return xa[..., None] + (xb - xa)[..., None] * GAUSS_S
-
-
-def distributed_load(load, length):
-    """Consistent nodal loads ``(fa, fb)`` (3, ...) N of a load per unit length.
-
-    ``load`` (3, ..., 2) N/m is the load at the :func:`gauss_points`;
-    ``length`` (...) m is the length it acts over (linear shape functions).
-    """
-    f = load * GAUSS_W * length[..., None]
-    return jnp.sum(f * (1.0 - GAUSS_S), axis=-1), jnp.sum(f * GAUSS_S, axis=-1)

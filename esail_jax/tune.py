@@ -49,6 +49,7 @@ import optax
 from . import config as config_mod
 from .config import Config, ConfigError
 from .gradients import CONFIG_KEYS, observables_fn
+from ._callable import make_callable
 
 __all__ = ["OBJECTIVES", "TuneResult", "nutation", "spin_rate_tracking", "tune"]
 
@@ -196,7 +197,8 @@ class _Problem(eqx.Module):
 
     def __call__(self, x):
         values = self.values(x)
-        obs, _, _, result, _ = self.f.solve(values)
+        sol = self.f.solve(values)
+        obs, result = sol.observables, sol.result
         loss = self.objective(obs, self.f.ts, self.f.params_for(values))
         return jnp.where(result == diffrax.RESULTS.successful, loss, jnp.nan)
 
@@ -328,3 +330,6 @@ def _in_range(key: str, value: float) -> float:
     if spec.hi is not None and value > spec.hi:
         value = spec.hi
     return float(value)
+
+
+make_callable(__name__)  # es.tune(...) calls tune() above

@@ -9,7 +9,7 @@
 # The settings are deliberately tiny (4 main tethers of 100 m, 2 elements
 # each, a few simulated seconds) so the notebook runs in about a minute, most
 # of it compiling. For the paper's case start from `es.default_config()` as
-# it is (12 tethers of 20 km, 15 h).
+# it is (12 tethers of 10 km, 15 h).
 #
 # This notebook is generated from `examples/explore.py` (jupytext "percent"
 # format): edit that file and run `python tests/test_notebook.py` to rebuild

@@ -1,4 +1,4 @@
-"""Shared pytest setup: the model is float64 everywhere (MODEL.md)."""
+"""Shared pytest setup: the model is float64 everywhere (docs/model.md)."""
 
 import jax
 

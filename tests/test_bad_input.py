@@ -6,7 +6,6 @@ the test), so no case may get as far as a simulation or an output file, and
 no compile is needed.
 """
 
-import importlib
 import math
 import os
 import pathlib
@@ -20,9 +19,8 @@ from hypothesis import strategies as st
 from esail_jax import config as C
 from esail_jax.cli import main
 
-# the modules, not the functions that esail_jax re-exports under the same names
-SIMULATE = importlib.import_module("esail_jax.simulate")
-RESULTS = importlib.import_module("esail_jax.results")
+import esail_jax.results as RESULTS
+import esail_jax.simulate as SIMULATE
 
 
 @pytest.fixture(autouse=True)

@@ -1,4 +1,4 @@
-"""Checkpoint, resume and interruption (issue 6, items 3-4).
+"""Checkpoint, resume and interruption.
 
 The in-process runs use the structure and save count of tests/test_dynamics.py
 (4 tethers x 4 elements of 1 km, 41 saved times), so within one pytest
@@ -17,16 +17,14 @@ import pytest
 import esail_jax as es
 from esail_jax.results import load_checkpoint
 from esail_jax.simulate import resume
+from sails import small_sail
 
 N_SAVES = 41
 
 
 def _config(**extra):
-    return es.default_config().replace(**{
-        "main_tether.count": 4, "main_tether.length": 1000.0, "main_tether.elements": 4,
-        "aux_tether.elements": 2, "output.progress": False, "solver.rtol": 1e-7, "solver.atol": 1e-7,
-        "output.duration": 40.0, "output.save_interval": 1.0, "output.checkpoint_interval": 10.0, **extra,
-    })
+    return small_sail(**{"output.duration": 40.0, "output.save_interval": 1.0,
+                         "output.checkpoint_interval": 10.0, **extra})
 
 
 @pytest.fixture(scope="module")

@@ -1,4 +1,4 @@
-"""Spin-rate control (MODEL.md section 7, section 10 item 6; issue 3).
+"""Spin-rate control (docs/model.md section 7, section 10 item 6).
 
 Everything runs on one small sail: 4 main tethers of 10 m, one element each,
 a one-element aux ring, gravity and thrust off (so the control is the only
@@ -36,7 +36,8 @@ import esail_jax as es
 from esail_jax import initial
 from esail_jax.dynamics import State, evaluate
 from esail_jax.observables import angular_momentum
-from esail_jax.simulate import model_from_config, solve
+from esail_jax.model import model_from_config
+from esail_jax.simulate import solve
 from esail_jax.system import assemble
 
 N_SAVES = 201
@@ -72,7 +73,8 @@ def equilibrium_state(cfg):
     The unstretched start scaled radially (only RU nodes are free: the aux
     tethers have no interior nodes), with the rigid-rotation velocities.
     """
-    structure, params, *_ = model_from_config(cfg)
+    model = model_from_config(cfg)
+    structure, params = model.structure, model.params
     system = assemble(structure, params)
     _, big_r = total_inertia(cfg)
     q = initial.unstretched(system).q
@@ -84,11 +86,12 @@ def equilibrium_state(cfg):
 def run(cfg, duration, y0):
     """Solve ``cfg`` from ``y0`` for ``duration`` s with N_SAVES saves: (times, obs dict of numpy, stats)."""
     cfg = cfg.replace(**{"output.duration": duration, "output.save_interval": duration / (N_SAVES - 1)})
-    structure, params, options, controls, ts = model_from_config(cfg)
+    model = model_from_config(cfg)
+    ts = model.ts
     assert ts.shape == (N_SAVES,)
-    obs, _, _, result, stats = solve(structure, params, options, controls, jnp.asarray(ts), y0)
-    assert result == diffrax.RESULTS.successful
-    return ts, jax.tree.map(np.asarray, obs), stats
+    sol = solve(model, y0)
+    assert sol.result == diffrax.RESULTS.successful
+    return ts, jax.tree.map(np.asarray, sol.observables), sol.stats
 
 
 def total_inertia(cfg):
@@ -310,7 +313,8 @@ def test_remote_forces_give_the_torque_sum_b_x_f_about_the_spin_axis(cfg, y0):
     b_i, with magnitude clip(kappa_t (w_des - w_t)); the hub torque is along Xb.
     """
     c = cfg.replace(**{"control.gain_hub": 0.3, "control.gain_remote": 0.3})
-    structure, params, *_ = model_from_config(c)
+    model = model_from_config(c)
+    structure, params = model.structure, model.params
     rng = np.random.default_rng(0)
     dq = jnp.asarray(0.3 * rng.standard_normal(y0.q[:, 4:].shape))
     dqd = jnp.asarray(0.01 * rng.standard_normal(y0.q[:, 4:].shape))
@@ -441,7 +445,8 @@ def test_modes_select_the_actuators(cfg, y0):
     expected magnitudes are kappa (w_des - w0) exactly (rel. 1e-12 / 1e-10).
     """
     c = cfg.replace(**{"control.gain_hub": 0.3, "control.gain_remote": 0.3})
-    structure, params, *_ = model_from_config(c)
+    model = model_from_config(c)
+    structure, params = model.structure, model.params
 
     def controls(mode):
         s = dataclasses.replace(structure, control_mode=mode)

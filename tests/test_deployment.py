@@ -1,4 +1,4 @@
-"""Tether deployment (MODEL.md section 8): conservation, node insertion, spin-down H / J(L).
+"""Tether deployment (docs/model.md section 8): conservation, node insertion, spin-down H / J(L).
 
 One small deploying sail (4 tethers of capacity 3 elements, 100 m -> 300 m at
 1 m/s, aux ring of 2 elements, gravity and thrust off, no control) compiled
@@ -13,7 +13,8 @@ import pytest
 import esail_jax as es
 from esail_jax import dynamics, initial, observables
 from esail_jax.dynamics import State
-from esail_jax.simulate import _insert_node, deployment_length, deployment_segments, model_from_config
+from esail_jax.deployment import deployment_length, deployment_segments, insert_node
+from esail_jax.model import model_from_config
 from esail_jax.system import assemble
 
 L0, L1, SPEED, START, DURATION = 100.0, 300.0, 1.0, 5.0, 215.0
@@ -38,7 +39,8 @@ def run():
 
 @pytest.fixture(scope="module")
 def model():
-    structure, params, *_ = model_from_config(_config())
+    built = model_from_config(_config())
+    structure, params = built.structure, built.params
     bounds, segments = deployment_segments(structure, params, jnp.asarray(DURATION))
     return structure, params, np.asarray(bounds), segments
 
@@ -113,7 +115,7 @@ def test_node_insertion_conserves(model):
     after = assemble(structure, params, _segment(segments, 2))  # [105, 205] s, two
     t = 105.0
     y = _perturbed_state(before)
-    new = _insert_node(y, before, deployment_length(params, t), _segment(segments, 2).active)
+    new = insert_node(y, before, deployment_length(params, t), _segment(segments, 2).active)
     sb, sa = before.at(t), after.at(t)
     np.testing.assert_allclose(observables.angular_momentum(new, sa), observables.angular_momentum(y, sb),
                                rtol=1e-12, atol=1e-12)
@@ -137,7 +139,8 @@ def test_run_conserves_angular_momentum_and_spins_down(run):
     assert np.max(np.abs(run.linear_momentum.values)) < 1e-9
     assert float(run.constraint_residual.max()) < 1e-10
 
-    structure, params, *_ = model_from_config(_config())
+    built = model_from_config(_config())
+    structure, params = built.structure, built.params
     bounds, segments = deployment_segments(structure, params, jnp.asarray(DURATION))
     # during the reel-out within 2 %; 10 s after its abrupt stop the hub and
     # the ring still exchange momentum through the tethers (measured 4.6 %)

@@ -1,4 +1,4 @@
-"""Integrated-model validation (MODEL.md section 10, items 1, 2, 6).
+"""Integrated-model validation (docs/model.md section 10, items 1, 2, 6).
 
 All runs share two small structures (4 main tethers, 4 elements, with and
 without the aux ring) and the same number of saved times, so each structure
@@ -18,35 +18,27 @@ from esail_jax import environment, initial
 from esail_jax.constants import AU, MU_SUN
 from esail_jax.dynamics import State
 from esail_jax.observables import observe
-from esail_jax.simulate import model_from_config, solve
+from esail_jax.model import model_from_config
+from esail_jax.simulate import solve
 from esail_jax.system import assemble
+from sails import small_sail
 
 N_SAVES = 41  # every test uses this many saved times: one compile per structure
 
 
 def small_config(**overrides):
-    """4 tethers x 4 elements of 1 km, 2-element aux ring, no progress bar."""
-    base = {
-        "main_tether.count": 4,
-        "main_tether.length": 1000.0,
-        "main_tether.elements": 4,
-        "aux_tether.elements": 2,
-        "output.progress": False,
-        "solver.rtol": 1e-7,
-        "solver.atol": 1e-7,
-    }
-    base.update(overrides)
-    return es.default_config().replace(**base)
+    """The shared small sail (tests/sails.py)."""
+    return small_sail(**overrides)
 
 
 def run(cfg, duration, y0=None):
     """Solve ``cfg`` for ``duration`` s with N_SAVES saves; returns (obs dict of numpy, final, result)."""
     cfg = cfg.replace(**{"output.duration": duration, "output.save_interval": duration / (N_SAVES - 1)})
-    structure, params, options, controls, ts = model_from_config(cfg)
-    assert ts.shape == (N_SAVES,)
-    obs, final, t_end, result, stats = solve(structure, params, options, controls, jnp.asarray(ts), y0)
-    assert result == diffrax.RESULTS.successful
-    return jax.tree.map(np.asarray, obs), final, structure, params
+    model = model_from_config(cfg)
+    assert model.ts.shape == (N_SAVES,)
+    sol = solve(model, y0)
+    assert sol.result == diffrax.RESULTS.successful
+    return jax.tree.map(np.asarray, sol.observables), sol.final, model.structure, model.params
 
 
 # ---------------------------------------------------------------- precision
@@ -57,7 +49,7 @@ def test_hub_without_tethers_follows_kepler_orbit_to_a_millimetre():
 
     A point mass on a circular orbit 1 km outside the reference, integrated
     in the relative form for 15 h, must match the exact circular Kepler
-    solution to 1 mm (MODEL.md section 5). Absolute heliocentric float64
+    solution to 1 mm (docs/model.md section 5). Absolute heliocentric float64
     positions have a spacing of 3e-5 m, so 1 mm leaves room for round-off of
     ~10^4 steps, but not for the cancellation a naive difference would give.
     """
@@ -98,7 +90,7 @@ def no_thrust_run():
 
 
 def test_no_thrust_type_ii_stays_steady(no_thrust_run):
-    """Paper section 3.1 / MODEL 10.1: no thrust, Type II, alpha = 0.
+    """Paper section 3.1 / docs/model.md 10.1: no thrust, Type II, alpha = 0.
 
     The start is symmetric, so out-of-plane motion arises only from round-off
     and the (1e-13 m/s^2) gravity gradient: the transverse hub rate is the
@@ -120,13 +112,13 @@ def test_no_thrust_type_ii_stays_steady(no_thrust_run):
 
 
 def test_constraints_hold_to_the_papers_tolerance(no_thrust_run):
-    """MODEL 10.2: |Phi| and |Phi_q q'| stay below 1e-10 over the run."""
+    """docs/model.md 10.2: |Phi| and |Phi_q q'| stay below 1e-10 over the run."""
     obs, *_ = no_thrust_run
     assert obs["constraint_residual"].max() <= 1e-10
 
 
 def test_energy_and_angular_momentum_are_conserved(no_thrust_run):
-    """MODEL 10.2: no thrust, no control: energy and angular momentum conserved.
+    """docs/model.md 10.2: no thrust, no control: energy and angular momentum conserved.
 
     With rtol = atol = 1e-7 the drift bound is 1e-5 of the system's spin
     kinetic energy (~52 J here) and 1e-7 relative for the angular momentum
@@ -142,9 +134,10 @@ def test_energy_and_angular_momentum_are_conserved(no_thrust_run):
 
 
 def test_thrust_per_unit_length_matches_model():
-    """MODEL 5: Table 1 at 1 au gives ~3.09e-7 N/m; 4 tethers x 1 km face-on -> 4 x 0.309 mN."""
+    """docs/model.md section 5: Table 1 at 1 au gives ~3.09e-7 N/m; 4 tethers x 1 km face-on -> 4 x 0.309 mN."""
     cfg = small_config()
-    structure, params, *_ = model_from_config(cfg)
+    model = model_from_config(cfg)
+    structure, params = model.structure, model.params
     system = assemble(structure, params)
     obs = observe(0.0, initial.unstretched(system), system)
     thrust = np.asarray(obs["thrust_b"])
@@ -167,7 +160,7 @@ def _spinning_tether_config(**overrides):
 
 
 def test_steady_root_tension_of_a_spinning_tether_with_tip_mass():
-    """MODEL 10.6: root tension w^2 [m_ru (r+L) + rho ((r+L)^2 - r^2)/2].
+    """docs/model.md 10.6: root tension w^2 [m_ru (r+L) + rho ((r+L)^2 - r^2)/2].
 
     From the spinning equilibrium the tension stays steady: every saved root
     tension within 1e-3 relative of the continuum value (the discretisation
@@ -182,7 +175,7 @@ def test_steady_root_tension_of_a_spinning_tether_with_tip_mass():
 
 
 def test_in_plane_libration_frequency():
-    """MODEL 10.6: small in-plane libration at w sqrt(r/L) for a tether on a hub of radius r.
+    """docs/model.md 10.6: small in-plane libration at w sqrt(r/L) for a tether on a hub of radius r.
 
     A heavy hub (1e6 kg: inertia 5e5 kg m^2 vs 726 kg m^2 of the sail) spins
     at 0.1 rad/s with 10 m tethers; the remote units get a small tangential
@@ -197,8 +190,9 @@ def test_in_plane_libration_frequency():
         "main_tether.youngs_modulus": 30.0 / (math.pi * 3.69e-5**2),
         "main_tether.linear_density": 1e-3,
     })
-    structure, params, options, controls, ts = model_from_config(cfg)
-    system = assemble(structure, params)
+    model = model_from_config(cfg)
+    structure = model.structure
+    system = assemble(structure, model.params)
     y0 = jax.jit(initial.equilibrium)(system)
     kick = jnp.zeros_like(y0.qd)
     n = structure.main_elements

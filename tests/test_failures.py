@@ -1,4 +1,4 @@
-"""Numerical-failure checks of :func:`esail_jax.simulate` (issue 6 item 5): slack main
+"""Numerical-failure checks of :func:`esail_jax.simulate` (esail_jax.failures): slack main
 tether, constraint residual above tolerance, stop or flag.
 
 Every run uses the structure and number of saved times of tests/test_dynamics.py
@@ -23,6 +23,7 @@ import xarray as xr
 import esail_jax as es
 from esail_jax import initial
 from esail_jax.dynamics import State
+from sails import small_sail
 
 N_SAVES = 41
 DURATION = 100.0
@@ -31,26 +32,16 @@ SLACK_TETHER = 2
 
 def small_config(**overrides):
     """The test_dynamics structure, run for 100 s with 41 saves."""
-    base = {
-        "main_tether.count": 4,
-        "main_tether.length": 1000.0,
-        "main_tether.elements": 4,
-        "aux_tether.elements": 2,
-        "output.progress": False,
-        "solver.rtol": 1e-7,
-        "solver.atol": 1e-7,
-        "output.duration": DURATION,
-        "output.save_interval": DURATION / (N_SAVES - 1),
-    }
-    base.update(overrides)
-    return es.default_config().replace(**base)
+    return small_sail(**{"output.duration": DURATION, "output.save_interval": DURATION / (N_SAVES - 1),
+                         **overrides})
 
 
 @pytest.fixture(scope="module")
 def start():
     """The paper's unstretched spinning start. Every test passes its y0 explicitly, so all
     share one compiled solve (a y0 of None compiles another)."""
-    structure, params, *_ = es.model_from_config(small_config())
+    model = es.model_from_config(small_config())
+    structure, params = model.structure, model.params
     return initial.unstretched(es.assemble(structure, params))
 
 

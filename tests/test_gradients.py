@@ -1,4 +1,4 @@
-"""Gradients through the coupled model (issue 4): reverse and forward mode against
+"""Gradients through the coupled model: reverse and forward mode against
 central finite differences, vmap/grad commutation, one compile for all values,
 no NaN in a slack-prone case, the config-key chain rule, the sensitivity CLI.
 
@@ -32,16 +32,10 @@ import esail_jax as es
 from esail_jax import cli
 from esail_jax.config import ConfigError
 from esail_jax.gradients import observables_fn, parse_observable, sensitivity
+from sails import TINY_GRADIENT, tiny_gradient_sail
 
-TINY = {
-    "main_tether.count": 3, "main_tether.length": 1000.0, "main_tether.elements": 2,
-    "aux_tether.elements": 2, "attitude.sail_angle_deg": 30.0, "attitude.configuration": "III",
-    "control.mode": "hub+remote", "control.gain_hub": 10.0, "control.gain_remote": 10.0,
-    "control.max_torque": 0.004, "control.max_force": 0.004,  # tanh saturation well inside its bend
-    "control.saturation": "smooth", "solver.tension_model": "smooth", "solver.smooth_strain_width": 1e-5,
-    "initial.state": "unstretched", "solver.adaptive": False, "solver.dt0": 0.05, "solver.method": "tsit5",
-    "output.duration": 2.0, "output.save_interval": 1.0, "output.progress": False,
-}
+TINY = {**TINY_GRADIENT, "attitude.configuration": "III", "control.gain_hub": 10.0, "control.gain_remote": 10.0,
+        "output.duration": 2.0, "output.save_interval": 1.0}
 
 WRT = (
     "control.gain_hub", "control.gain_remote", "control.desired_spin_rate", "attitude.spin_plane_offset",
@@ -61,7 +55,7 @@ RTOL, ATOL = 1e-5, 1e-6
 
 
 def tiny_config(**changes):
-    return es.default_config().replace(**{**TINY, "solver.max_steps": 64, **changes})
+    return tiny_gradient_sail(**{**TINY, **changes})
 
 
 def readout(f, values):

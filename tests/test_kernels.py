@@ -1,4 +1,4 @@
-"""Unit tests of the physics kernels (MODEL.md sections 2, 3, 5).
+"""Unit tests of the physics kernels (docs/model.md sections 2, 3, 5).
 
 Every test compares a kernel with an independent reference (autodiff, an
 analytic formula, a quadrature, exact decimal arithmetic) and states its
@@ -45,6 +45,11 @@ def element_at_strain(rng, l0, eps):
     xa = rng.normal(size=3)
     xb = xa + length * unit(rng.normal(size=3))
     return jnp.asarray(xa), jnp.asarray(xb)
+
+
+def dense_mass(sysm):
+    """The reduced mass matrix (n, n) kg of a System, assembled densely from its mass action."""
+    return np.asarray(sysm.mass_action(jnp.eye(sysm.structure.n_points)))
 
 
 def rel_err(a, b):
@@ -190,77 +195,6 @@ def test_smooth_ramp_within_half_width_of_hard_switch():
         _, fs = _forces(xa, xb, w)
         bound = EA * (w / 2) * float(jnp.linalg.norm(xb - xa)) / L0
         assert float(jnp.linalg.norm(fs - fh)) <= bound * (1.0 + 1e-12)
-
-
-def _distributed(xa, xb, load_fn, length):
-    """Consistent nodal loads of ``load_fn(x) -> (3,)`` via the kernel's Gauss points."""
-    pts = tether.gauss_points(xa, xb)  # (3, 2)
-    load = jax.vmap(load_fn, in_axes=1, out_axes=1)(pts)
-    return tether.distributed_load(load, jnp.asarray(length))
-
-
-def test_gauss_points_on_element():
-    xa, xb = jnp.array([1.0, 2.0, 3.0]), jnp.array([-1.0, 0.5, 4.0])
-    pts = np.asarray(tether.gauss_points(xa, xb))
-    s = 0.5 + np.array([-0.5, 0.5]) / np.sqrt(3.0)
-    ref = np.asarray(xa)[:, None] + (np.asarray(xb) - np.asarray(xa))[:, None] * s[None, :]
-    # O(1) affine combination: round-off, 1e-15 absolute
-    np.testing.assert_allclose(pts, ref, rtol=0, atol=1e-15)
-
-
-def test_distributed_load_constant():
-    rng = np.random.default_rng(6)
-    xa, xb = jnp.asarray(rng.normal(size=3)), jnp.asarray(rng.normal(size=3))
-    load = jnp.array([0.3, -2.0, 1.1])
-    length = float(jnp.linalg.norm(xb - xa))
-    fa, fb = _distributed(xa, xb, lambda x: load, length)
-    # a few float64 products/sums of O(1) numbers: 1e-14 relative
-    assert rel_err(fa + fb, load * length) < 1e-14
-    assert rel_err(fa, load * length / 2) < 1e-14
-    assert rel_err(fb, load * length / 2) < 1e-14
-
-
-def _exact_consistent_loads(xa, xb, load_fn, length, n=12):
-    """Reference: 12-point Gauss-Legendre of L * int_0^1 N(s) q(x(s)) ds."""
-    t, wt = np.polynomial.legendre.leggauss(n)
-    s = 0.5 * (t + 1.0)
-    wt = 0.5 * wt
-    xs = np.asarray(xa)[None, :] + s[:, None] * (np.asarray(xb) - np.asarray(xa))[None, :]
-    q = np.stack([np.asarray(load_fn(jnp.asarray(x))) for x in xs])
-    fa = length * np.sum((wt * (1.0 - s))[:, None] * q, axis=0)
-    fb = length * np.sum((wt * s)[:, None] * q, axis=0)
-    return fa, fb
-
-
-def test_distributed_load_linear_exact():
-    rng = np.random.default_rng(7)
-    xa, xb = jnp.asarray(rng.normal(size=3)), jnp.asarray(rng.normal(size=3))
-    g0 = jnp.asarray(rng.normal(size=3))
-    gm = jnp.asarray(rng.normal(size=(3, 3)))
-    load = lambda x: g0 + gm @ x
-    length = float(jnp.linalg.norm(xb - xa))
-    fa, fb = _distributed(xa, xb, load, length)
-    qa, qb = np.asarray(load(xa)), np.asarray(load(xb))
-    # exact consistent loads of a linear load: L (qa/3 + qb/6), L (qa/6 + qb/3)
-    # 2-point Gauss is exact (degree 2 integrand): round-off only, 1e-13
-    assert rel_err(fa, length * (qa / 3 + qb / 6)) < 1e-13
-    assert rel_err(fb, length * (qa / 6 + qb / 3)) < 1e-13
-
-
-def test_distributed_load_quadratic_exact():
-    # a load quadratic in x gives a cubic integrand: still exact for 2-point Gauss
-    rng = np.random.default_rng(8)
-    xa, xb = jnp.asarray(rng.normal(size=3)), jnp.asarray(rng.normal(size=3))
-    g0 = jnp.asarray(rng.normal(size=3))
-    gm = jnp.asarray(rng.normal(size=(3, 3)))
-    k = jnp.asarray(rng.normal(size=3))
-    load = lambda x: g0 + gm @ x + k * (x @ x)
-    length = 1.7
-    fa, fb = _distributed(xa, xb, load, length)
-    ra, rb = _exact_consistent_loads(xa, xb, load, length)
-    # both rules exact for this polynomial: round-off only, 1e-13
-    assert rel_err(fa, ra) < 1e-13
-    assert rel_err(fb, rb) < 1e-13
 
 
 # --------------------------------------------------------------------------
@@ -553,7 +487,7 @@ def test_thrust_at_1au():
     assert abs(float(n) - 7.3e6) < 1e-14 * 7.3e6 and abs(float(te) - 12.0) < 1e-14 * 12.0
     wind = 4e5 * unit(np.asarray(pos))
     f = np.asarray(_thrust([0.0, 1.0, 0.0], wind, float(n), float(te)))
-    # MODEL section 5: ~3.09e-7 N/m; tolerance 0.5% as MODEL quotes 3 digits
+    # docs/model.md section 5: ~3.09e-7 N/m; tolerance 0.5% as docs/model.md quotes 3 digits
     assert abs(np.linalg.norm(f) - 3.09e-7) < 0.005 * 3.09e-7
     # along v_perp (= the wind here), exactly no other component
     assert f[0] > 0 and f[1] == 0.0 and f[2] == 0.0
@@ -731,7 +665,7 @@ def assembled():
 
 def test_assembled_mass_matrix_spd(assembled):
     s, p, sysm = assembled
-    mass = np.asarray(system.dense_mass(sysm))
+    mass = dense_mass(sysm)
     mass = 0.5 * (mass + mass.T)
     n = s.n_points
     assert mass.shape == (n, n)
@@ -756,7 +690,7 @@ def test_assembled_mass_matrix_spd(assembled):
 def test_condensed_mass_solve_matches_dense(structure):
     """The static-condensation solve equals the dense solve (condition ~1e6: 1e-9 relative)."""
     sysm = _assemble(structure, Params())
-    mass = np.asarray(system.dense_mass(sysm))
+    mass = dense_mass(sysm)
     f = np.random.default_rng(0).normal(size=(3, structure.n_points))
     x = np.asarray(system.mass_solve(sysm, jnp.asarray(f)))
     expected = np.linalg.solve(mass, f.T).T
@@ -775,7 +709,7 @@ def test_assembled_total_mass(assembled):
     assert abs(moments[pos].sum() - expected) < 1e-13 * expected
     # independent route: a rigid translation c has kinetic energy 1/2 M_tot |c|^2,
     # i.e. the position-coordinate block of the mass matrix sums to M_tot
-    mass = np.asarray(system.dense_mass(sysm))
+    mass = dense_mass(sysm)
     assert abs(mass[np.ix_(pos, pos)].sum() - expected) < 1e-12 * expected
     # the first moments are the row sums of that block (CM of a translated system)
     np.testing.assert_allclose(mass[:, pos].sum(axis=1), moments, rtol=0, atol=1e-12 * expected)
@@ -848,16 +782,14 @@ def test_kernels_broadcast_over_tethers_and_elements():
             np.testing.assert_allclose(np.asarray(f[:, i, j]), np.asarray(_thrust(tang[:, i, j], wind)), rtol=1e-14, atol=1e-300)
 
 
-def test_module_constants_are_float64_without_prior_x64():
-    """Importing esail_jax in a fresh process (x64 not enabled beforehand) must give
-    float64 module-level constants (MODEL: float64 everywhere)."""
+def test_kernels_are_float64_without_prior_x64():
+    """Importing an esail_jax kernel in a fresh process (x64 not enabled beforehand) turns
+    float64 on (esail_jax.precision), so a kernel called with Python floats returns float64."""
     code = (
-        "import esail_jax, jax\n"
+        "import jax\n"
         "from esail_jax import tether\n"
-        "print(tether.GAUSS_S.dtype, tether.GAUSS_W.dtype, jax.config.jax_enable_x64)\n"
+        "print(tether.mass_matrix(1.0, 2.0, False).dtype, jax.config.jax_enable_x64)\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
-    s_dtype, w_dtype, x64 = out.stdout.split()
-    assert x64 == "True"  # the package enables x64 on import (esail_jax.simulate)...
-    # ...but constants created before that are float32 (Gauss points off by ~5e-9)
-    assert (s_dtype, w_dtype) == ("float64", "float64")
+    dtype, x64 = out.stdout.split()
+    assert (dtype, x64) == ("float64", "True")

@@ -7,7 +7,6 @@ the reference, one 4-device program in a subprocess); the cluster workers
 load the block solve from a persistent compilation cache the module fills.
 """
 
-import importlib
 import json
 import os
 import subprocess
@@ -23,7 +22,7 @@ import pytest
 import xarray as xr
 
 import esail_jax as es
-sw = importlib.import_module("esail_jax.sweep")  # es.sweep is the function
+import esail_jax.sweep as sw
 from esail_jax.cli import main
 from esail_jax.config import ConfigError
 
@@ -136,7 +135,7 @@ def test_status_masking_per_member(cfg):
     obs["energy"][3, 2] = np.nan  # member 3: ok from the solver, non-finite observable at ts[2]
     t_end = np.array([2.0, 1.0, 0.7, 2.0])
     codes = np.array([0, 1, 2, 0])
-    ds = sw._dataset(plan, (obs, t_end, codes, np.full(4, 9)), 4, 1, 0.0)
+    ds = sw._dataset(plan, sw.BlockResult(obs, t_end, codes, np.full(4, 9)), 4, 1, 0.0)
     assert list(ds.status.values) == ["ok", "max_steps", "nonfinite", "nonfinite"]
     kept = np.isfinite(ds.energy.values).sum(axis=1)
     assert list(kept) == [t, 3, 2, 2]  # ts = 0, 0.5, ..., 2.0
@@ -199,7 +198,7 @@ def test_failed_member_does_not_lose_the_others(result, cfg):
     params = eqx.tree_at(lambda p: p.main_youngs_modulus, plan.params, stiffness)
     out = jax.tree.map(np.asarray, sw.solve_block(plan.structure, plan.options, "shared", params, plan.controls,
                                                   jnp.asarray(plan.ts)))
-    obs, t_end, codes, _ = out
+    t_end, codes = out.t_end, out.code
     assert list(codes) == [0, 2, 0, 0]
     assert t_end[1] < 1e-6 and np.all(t_end[[0, 2, 3]] == 2.0)
     ds = sw._dataset(plan, out, CHUNK, 1, 0.0)
@@ -213,6 +212,24 @@ def test_failed_member_does_not_lose_the_others(result, cfg):
             b = result[name].values[j]
             tol = 1e-3 if name.startswith("tension") else 1e-5
             assert np.max(np.abs(ds[name].values[i] - b)) <= tol * (np.max(np.abs(b)) + 1e-30), name
+
+
+def test_slack_member_is_reported_slack(result, cfg):
+    """The single run's failure checks apply to every member: with no spin, thrust or gravity nothing
+    stretches the tethers, so their tension stays exactly 0 (measured: 0 at every save but a 3e-14 N
+    round-off at t = 0) and solver.slack_time = 0.75 s stops those members at the save of t = 1 s,
+    while the spinning ones are taut from the first save on (tension ~6e-4 N at 0.5 s). Same block
+    shape as the module sweep, so nothing compiles anew."""
+    still = cfg.replace(**{"solver.slack_time": 0.75, "environment.thrust": False, "environment.gravity": False})
+    ds = sw.sweep(still, {"hub.spin_rate": [0.004, 0.0, 0.006, 0.0]}, chunk_size=CHUNK)
+    assert list(ds.status.values) == ["ok", "slack", "ok", "slack"]
+    for i in (1, 3):
+        msg = ds.message.values[i]
+        assert "went slack" in msg and "solver.slack_time = 0.75 s" in msg and "still slack at t = 1 s" in msg
+        kept = np.isfinite(ds.tension_main_max.values[i, :, 0])
+        assert list(kept) == [True, True, True, False, False]  # up to and including the save that failed
+    assert np.isfinite(ds.tension_main_max.values[[0, 2]]).all()
+    assert np.all(ds.tension_main_max.values[[0, 2], 1:] > 1e-4)
 
 
 def test_netcdf_round_trip(result, tmp_path):
@@ -229,10 +246,10 @@ def test_netcdf_round_trip(result, tmp_path):
 
 
 _MULTI = textwrap.dedent("""
-    import importlib, os, sys
+    import os, sys
     import jax
     import esail_jax as es
-    sw = importlib.import_module("esail_jax.sweep")  # es.sweep is the function
+    import esail_jax.sweep as sw
     assert len(jax.local_devices()) == 4, jax.local_devices()
     cfg = es.default_config().replace(**{base!r})
     ds = sw.sweep(cfg, {vary!r}, chunk_size={chunk})
@@ -338,6 +355,5 @@ def test_independent_mode_traces_to_the_same_layout(cfg):
     plan = sw.plan_sweep(cfg, {"solver.rtol": [1e-6, 1e-7, 1e-8, 1e-7]}, mode="independent")
     shapes = jax.eval_shape(lambda p, c: sw._block(plan.structure, plan.options, "independent", p, c,
                                                    jnp.asarray(plan.ts)), plan.params, plan.controls)
-    obs, t_end, codes, steps = shapes
-    assert t_end.shape == codes.shape == steps.shape == (4,)
-    assert obs["thrust_b"].shape == (4, len(plan.ts), 3)
+    assert shapes.t_end.shape == shapes.code.shape == shapes.steps.shape == (4,)
+    assert shapes.observables["thrust_b"].shape == (4, len(plan.ts), 3)

@@ -1,4 +1,4 @@
-"""Tuning with optax (issue 4): a few Adam steps on a tiny problem decrease the
+"""Tuning with optax: a few Adam steps on a tiny problem decrease the
 loss, the tuned TOML round-trips, the loss history is written, bad input
 exits 2 before any compilation.
 
@@ -17,16 +17,10 @@ import esail_jax as es
 from esail_jax import cli
 from esail_jax.config import ConfigError, load_config
 from esail_jax.tune import OBJECTIVES, read_history, tune
+from sails import TINY_GRADIENT
 
-TINY = {
-    "main_tether.count": 3, "main_tether.length": 1000.0, "main_tether.elements": 2,
-    "aux_tether.elements": 2, "attitude.sail_angle_deg": 30.0,
-    "control.mode": "hub+remote", "control.gain_hub": 2.0, "control.gain_remote": 2.0,
-    "control.max_torque": 0.004, "control.max_force": 0.004, "control.saturation": "smooth",
-    "solver.tension_model": "smooth", "solver.smooth_strain_width": 1e-5,
-    "initial.state": "unstretched", "solver.adaptive": False, "solver.dt0": 0.05, "solver.method": "tsit5",
-    "output.duration": 3.0, "output.save_interval": 0.5, "output.progress": False, "solver.max_steps": 64,
-}
+TINY = {**TINY_GRADIENT, "control.gain_hub": 2.0, "control.gain_remote": 2.0,
+        "output.duration": 3.0, "output.save_interval": 0.5}
 KEYS = ["control.gain_hub", "control.gain_remote"]
 STEPS, LR = 3, 0.2
 

@@ -1,0 +1,24 @@
+"""Float64, in one place.
+
+The model needs double precision (positions of metres on top of a reference
+orbit of 1 au, strains of 1e-6). Importing the numerical core
+(:mod:`esail_jax.system`, which every simulation path imports first) turns
+on ``jax_enable_x64`` once, here; the entry points (:func:`esail_jax.simulate`,
+:func:`esail_jax.simulate.solve`, :func:`esail_jax.sweep`,
+:func:`esail_jax.gradients.observables_fn`) call :func:`require` so that a
+caller who turned it off again gets a clear error instead of float32 results.
+"""
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+
+
+def require():
+    """Raise ``RuntimeError`` if ``jax_enable_x64`` has been turned off since esail_jax was imported."""
+    if not jax.config.jax_enable_x64:
+        raise RuntimeError(
+            "esail_jax needs float64, but jax_enable_x64 is off (something ran "
+            "jax.config.update('jax_enable_x64', False) after importing esail_jax); "
+            "turn it back on with jax.config.update('jax_enable_x64', True)"
+        )

@@ -1,0 +1,145 @@
+"""The package's shape: public names, the parameter table, one integration core, float64.
+
+No compile: everything here is host-side or a trace.
+"""
+
+import math
+import pathlib
+import subprocess
+import sys
+import types
+
+import jax
+import numpy as np
+import pytest
+
+import esail_jax as es
+from esail_jax import config as C
+from esail_jax import integrate, precision
+from esail_jax.model import model_from_config
+from esail_jax.system import Params
+
+PACKAGE = pathlib.Path(es.__file__).parent
+
+
+def test_modules_are_not_shadowed_by_their_functions():
+    """``import esail_jax.sweep as m`` gives the module; ``es.sweep(...)`` still reads as a call."""
+    import esail_jax.simulate as sim
+    import esail_jax.sweep as m
+    import esail_jax.tune as tu
+
+    for module, name in ((m, "sweep"), (sim, "simulate"), (tu, "tune")):
+        assert isinstance(module, types.ModuleType) and callable(module)
+        assert getattr(es, name) is module and callable(getattr(module, name))
+    assert m.plan_sweep is es.sweep.plan_sweep
+
+
+def test_public_names_resolve():
+    for name in es.__all__:
+        assert getattr(es, name) is not None, name
+    with pytest.raises(AttributeError, match="no attribute 'simulat'"):
+        es.simulat  # noqa: B018
+
+
+def test_check_and_help_do_not_import_jax(tmp_path):
+    """``esail check`` and ``esail --help`` import the config only (JAX takes seconds to import)."""
+    path = tmp_path / "c.toml"
+    path.write_text(es.default_config().to_toml())
+    code = (
+        "import sys\n"
+        "from esail_jax import cli\n"
+        "try:\n    cli.main(['--help'])\nexcept SystemExit:\n    pass\n"
+        f"assert cli.main(['check', {str(path)!r}]) == 0\n"
+        "print('jax' in sys.modules, 'esail_jax.system' in sys.modules)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
+    assert out.stdout.split()[-2:] == ["False", "False"], out.stdout
+
+
+def test_every_params_field_is_set_by_one_key_or_derived():
+    fields = [f.name for f in Params.__dataclass_fields__.values()]
+    mapped = [field for field, _ in C.PARAM_KEYS.values()]
+    assert sorted(mapped) == sorted(fields)  # each field exactly once
+    assert set(C.DIFFERENTIABLE_KEYS) <= set(C.PARAM_KEYS)
+    assert not set(C.STRUCTURAL_KEYS) & set(C.PARAM_KEYS)
+
+
+def test_default_params_are_the_default_config():
+    p, q = Params(), model_from_config(es.default_config()).params
+    for name in Params.__dataclass_fields__:
+        assert float(getattr(p, name)) == float(getattr(q, name)), name
+    assert float(p.aux_length) == 2 * 10001.0 * math.sin(math.pi / 12)
+    assert float(p.sail_angle) == 0.0 and float(p.sun_distance) == 1.495978707e11
+
+
+def _other_value(key, value):
+    """A different value of the same kind, within the key's range (None where none is easy)."""
+    if key.choices:
+        return next(c for c in key.choices if c != value)
+    if key.kind is bool:
+        return not value
+    if key.kind is int:
+        return value + 1
+    if key.kind is float:
+        base = 1.0 if value is None else value
+        new = base * 1.5 if base else 0.5
+        if key.hi is not None and new > key.hi:
+            new = 0.5 * (base + (key.lo or 0.0))
+        return new
+    return None
+
+
+def _shape(model):
+    return model.structure, model.options, tuple(np.asarray(model.ts))
+
+
+@pytest.mark.parametrize("dotted", [d for d, _ in C.iter_keys()])
+def test_structural_flag_matches_what_a_key_changes(dotted):
+    """A key marked structural changes the static model (structure, options or saved times); no other key does."""
+    base = es.default_config().replace(**{"output.duration": 600.0, "control.mode": "hub"})
+    key = dict(C.iter_keys())[dotted]
+    new = _other_value(key, base[dotted])
+    try:
+        cfg = base.replace(**{dotted: new})
+        model = model_from_config(cfg)
+    except C.ConfigError:
+        pytest.skip(f"{dotted} = {new!r} is refused with this base config")
+    changed = _shape(model) != _shape(model_from_config(base))
+    progress_only = dotted == "output.progress"  # changes the static options, not the model
+    assert changed == (key.structural or progress_only), (dotted, new)
+
+
+def test_derived_parameters_follow_their_inputs():
+    cfg = es.default_config().replace(**{"attitude.configuration": "III", "hub.height": 2.0})
+    values = C.param_values(cfg)
+    assert values["spin_plane_offset"] == 1.0
+    assert values["aux_length"] == C.aux_chord(1.0, 10000.0, 12)
+    derived = C.Derivation.of(cfg).apply({**values, "hub_height": 4.0}, changed={"hub_height"})
+    assert derived["spin_plane_offset"] == 2.0
+    given = C.Derivation.of(cfg).apply({**values, "aux_length": 7.0, "main_length": 1.0},
+                                        changed={"aux_length", "main_length"})
+    assert given["aux_length"] == 7.0  # a value set explicitly wins over the derivation
+    d_chord = jax.grad(lambda L: C.aux_chord(1.0, L, 12))(100.0)
+    assert math.isclose(float(d_chord), 2 * math.sin(math.pi / 12), rel_tol=1e-15)
+
+
+def test_diffeqsolve_is_called_from_one_module():
+    callers = sorted(p.name for p in PACKAGE.glob("*.py") if "diffeqsolve(" in p.read_text())
+    assert callers == ["integrate.py"]
+
+
+def test_status_table_is_shared():
+    import esail_jax.sweep as sw
+
+    assert sw.STATUS is integrate.STATUS
+    assert integrate.STATUS[0] == "ok" and {"slack", "constraint", "interrupted"} <= set(integrate.STATUS)
+
+
+def test_float64_is_required():
+    jax.config.update("jax_enable_x64", False)
+    try:
+        with pytest.raises(RuntimeError, match="jax_enable_x64"):
+            precision.require()
+    finally:
+        jax.config.update("jax_enable_x64", True)
+    precision.require()
