@@ -85,12 +85,26 @@ def _cmd_run(args: argparse.Namespace) -> int:
     _check_output_path(out)
     _report_warnings(cfg)
 
+    from esail_jax import results  # noqa: F401  (imported now, not after an interruption)
     from esail_jax.simulate import simulate
 
+    _log_to_stderr()
     ckpt = _checkpoint_path(out)
     ds = simulate(cfg, progress=cfg.output.progress and not args.no_progress, checkpoint=ckpt,
                   handle_signals=True)
     return _finish_run(ds, out, ckpt)
+
+
+def _log_to_stderr() -> None:
+    """Show the package's progress messages (INFO) on stderr."""
+    import logging
+
+    logger = logging.getLogger("esail_jax")
+    if not logger.handlers:
+        handler = logging.StreamHandler(sys.stderr)
+        handler.setFormatter(logging.Formatter("%(message)s"))
+        logger.addHandler(handler)
+        logger.setLevel(logging.INFO)
 
 
 def _checkpoint_path(out: Path) -> str:
@@ -316,6 +330,7 @@ def _cmd_resume(args: argparse.Namespace) -> int:
     _check_output_path(out)
     from esail_jax.simulate import resume
 
+    _log_to_stderr()
     try:
         ds = resume(ckpt, progress=not args.no_progress, checkpoint=name, handle_signals=True)
     except (OSError, ValueError, KeyError) as err:

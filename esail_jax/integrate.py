@@ -15,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+import os
 import threading
 from collections.abc import Callable
 
@@ -23,6 +24,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.experimental import io_callback
 
 from .config import SOLVER_CLASSES
 from .dynamics import State, project, vector_field
@@ -49,7 +51,7 @@ class SolverOptions:
     initial_state: str = "unstretched"
     progress: bool = False
     adjoint: str = "checkpoint"  # a key of ADJOINTS
-    interruptible: bool = False  # end the solve at the next step once STOP is set (a host callback per step)
+    interruptible: bool = False  # end the solve at the next step on a stop request (a host callback per step)
 
 
 def _float64(x):
@@ -124,14 +126,19 @@ def save_times(duration: float, interval: float) -> np.ndarray:
 
 
 def chunk_ends(start: float, duration: float, interval: float | None) -> list[float]:
-    """Chunk end times (s) from ``start``: every ``interval`` (None: one chunk), and ``duration``."""
+    """Chunk end times (s) after ``start``: the multiples of ``interval`` (None: one chunk), and ``duration``.
+
+    The grid is anchored at t = 0, so a run resumed from any time ends its
+    chunks where an uninterrupted run does.
+    """
     if interval is None:
         return [duration]
-    n = int(math.floor((duration - start) / interval * (1 + 1e-12)))
-    ends = [start + (k + 1) * interval for k in range(n)]
-    if not ends or duration - ends[-1] > 1e-9 * max(duration, 1.0):
-        ends.append(duration)
-    return [min(e, duration) for e in ends]
+    k = int(math.floor(start / interval * (1 + 1e-12))) + 1
+    ends = []
+    while k * interval < duration * (1 - 1e-12):
+        ends.append(k * interval)
+        k += 1
+    return ends + [duration]
 
 
 def jump_times(structure, params):
@@ -180,13 +187,42 @@ def _nonfinite(t, y, args, **kwargs):
     return ~jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves(y)]))
 
 
-STOP = threading.Event()
-"""Set on the host (by a signal handler) to end every interruptible solve at its next step."""
+class Watch:
+    """The host side of interruptible solves (class attributes: one per process).
+
+    ``stop``: once set, every interruptible solve ends at its next step.
+    ``wakeup_fd``: the read end of a ``signal.set_wakeup_fd`` pipe. A compiled
+    solve holds the main thread, so Python signal handlers run only after it
+    returns; the C-level handler still writes the signal number to this pipe
+    at once, and the per-step callback reads it. ``on_start``: called once
+    from the first step's callback (the solve is compiled and integrating).
+    """
+
+    stop = threading.Event()
+    wakeup_fd: int | None = None
+    on_start: Callable[[], None] | None = None
+
+
+def _stop_now(t):
+    """Host callback of every step of an interruptible solve (at time ``t``): whether to stop."""
+    if Watch.on_start is not None:
+        notify, Watch.on_start = Watch.on_start, None
+        notify()
+    if not Watch.stop.is_set() and Watch.wakeup_fd is not None:
+        try:
+            if os.read(Watch.wakeup_fd, 512):
+                Watch.stop.set()
+        except BlockingIOError:
+            pass
+    return np.bool_(Watch.stop.is_set())
 
 
 def _stop_requested(t, y, args, **kwargs):
-    """Event condition: :data:`STOP` is set (read on the host once per step)."""
-    return jax.pure_callback(lambda: np.bool_(STOP.is_set()), jax.ShapeDtypeStruct((), jnp.bool_))
+    """Event condition: a stop was asked for (read on the host once per step).
+
+    An ``io_callback`` of ``t``: a side effect XLA must not hoist out of the step loop.
+    """
+    return io_callback(_stop_now, jax.ShapeDtypeStruct((), jnp.bool_), t, ordered=False)
 
 
 def integrate(
@@ -220,8 +256,9 @@ def integrate(
         stop_on_nonfinite: end the solve with ``RESULTS.event_occurred`` when the state goes non-finite.
 
     With ``options.interruptible`` the solve also ends (``RESULTS.event_occurred``,
-    the state at the end of that step saved) at the first step after
-    :data:`STOP` is set; the caller tells the two events apart by ``STOP``.
+    the state at the end of that step saved) at the first step after a stop
+    is asked for (:class:`Watch`); the caller tells the two events apart by
+    ``Watch.stop``.
 
     Returns:
         A :class:`Solution`; ``throw=False``, so a failure is in ``result``.

@@ -10,6 +10,7 @@ packages the saved observables into an ``xarray.Dataset``.
 """
 
 import dataclasses
+import logging
 import os
 import signal
 import time
@@ -31,6 +32,8 @@ from .system import assemble
 from ._callable import make_callable
 
 __all__ = ["resume", "simulate", "solve"]
+
+log = logging.getLogger(__name__)
 
 
 @eqx.filter_jit
@@ -60,23 +63,37 @@ class _Interrupt:
     @classmethod
     def handler(cls, signum, frame):
         cls.signal = signal.Signals(signum).name
-        integrate.STOP.set()  # the running solve ends at its next step
+        integrate.Watch.stop.set()
 
 
 @contextmanager
 def _signals_caught(enabled):
-    """Turn SIGINT/SIGTERM into :attr:`_Interrupt.signal` while the block runs (if ``enabled``)."""
-    previous = {}
-    if enabled:
-        _Interrupt.signal = None
-        integrate.STOP.clear()
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            previous[sig] = signal.signal(sig, _Interrupt.handler)
+    """While the block runs (if ``enabled``): SIGINT/SIGTERM stop the running solve at its next step.
+
+    The C-level handler writes to a wakeup pipe that the solve's per-step
+    callback reads (:class:`esail_jax.integrate.Watch`); the Python handler
+    records the signal's name once the solve has returned.
+    """
+    if not enabled:
+        yield
+        return
+    _Interrupt.signal = None
+    integrate.Watch.stop.clear()
+    read, write = os.pipe()
+    os.set_blocking(read, False)
+    os.set_blocking(write, False)
+    previous = {sig: signal.signal(sig, _Interrupt.handler) for sig in (signal.SIGINT, signal.SIGTERM)}
+    old_fd = signal.set_wakeup_fd(write)
+    integrate.Watch.wakeup_fd = read
     try:
         yield
     finally:
+        signal.set_wakeup_fd(old_fd)
+        integrate.Watch.wakeup_fd = None
         for sig, handler in previous.items():
             signal.signal(sig, handler)
+        os.close(read)
+        os.close(write)
 
 
 _STEP_COUNTS = ("num_steps", "num_accepted_steps", "num_rejected_steps")
@@ -92,6 +109,7 @@ class _Run:
         self.pieces, self.t_now, self.stats, self.wall0 = [], 0.0, np.zeros(3, np.int64), 0.0
         self.status, self.message = "ok", "the run completed"
         self.monitor = FailureMonitor(cfg)
+        self.first_chunk, self.compile_time = True, None  # measured by interruptible runs
         if resume_from is not None:
             self.t_now = float(resume_from.attrs["checkpoint_time"])
             self.y0 = State(jnp.asarray(resume_from["state_q"].values), jnp.asarray(resume_from["state_qd"].values))
@@ -99,8 +117,15 @@ class _Run:
             self.pieces.append((old.time.values, {k: old[k].values for k in old.data_vars}))
             self.stats += [int(resume_from.attrs[k]) for k in _STEP_COUNTS]
             self.wall0 = float(resume_from.attrs.get("wall_time", 0.0))
+            self.compile_time = resume_from.attrs.get("compile_time")
             self.monitor.check(*self.pieces[0], stop=False)  # rebuild the slack clocks (and flags)
         self.started = time.perf_counter()
+
+    def started_integrating(self, t0, t1):
+        """The first step of the first chunk: record the compile time and say so (from the solve's callback)."""
+        self.compile_time = (self.compile_time or 0.0) + time.perf_counter() - t0
+        log.info("esail: compiled in %.1f s; integrating t = %g .. %g s (Ctrl-C stops and keeps the result)",
+                 self.compile_time, self.t_now, t1)
 
     @property
     def done(self):
@@ -110,9 +135,12 @@ class _Run:
         """Integrate the chunk ``[t_now, t1]`` (one call of the compiled :func:`solve`) and check it."""
         chunk = eqx.tree_at(lambda m: (m.controls.start, m.controls.duration), self.model,
                             (jnp.asarray(self.t_now, jnp.float64), jnp.asarray(t1, jnp.float64)))
-        sol = solve(chunk, self.y0)
-        while not all(x.is_ready() for x in jax.tree.leaves(sol) if isinstance(x, jax.Array)):  # signals run here
-            time.sleep(0.05)
+        t0 = time.perf_counter()
+        if self.first_chunk and self.model.options.interruptible:
+            integrate.Watch.on_start = lambda: self.started_integrating(t0, t1)
+        sol = solve(chunk, self.y0)  # compiles on first use
+        integrate.Watch.on_start = None
+        self.first_chunk = False
         obs = jax.tree.map(np.asarray, sol.observables)
         self.stats += [int(sol.stats[k]) for k in _STEP_COUNTS]
         t_end, ts = float(sol.t_end), self.ts
@@ -121,7 +149,7 @@ class _Run:
         times, piece = ts[keep], {k: v[keep] for k, v in obs.items()}
         status = STATUS[int(status_code(sol.result))]
         final_finite = all(np.all(np.isfinite(np.asarray(x))) for x in jax.tree.leaves(sol.final))
-        if status == "nonfinite" and integrate.STOP.is_set() and final_finite:
+        if status == "nonfinite" and integrate.Watch.stop.is_set() and final_finite:
             status = "ok"  # the stop event, not a non-finite state: interrupt_if_asked names it
         kept, self.status, self.message = settle(times, piece, status, t_end, self.duration, self.monitor)
         times, piece = times[:kept], {k: v[:kept] for k, v in piece.items()}
@@ -146,6 +174,8 @@ class _Run:
         info = {"status": self.status, "message": self.message, "t_end": self.t_now,
                 **{k: int(v) for k, v in zip(_STEP_COUNTS, self.stats)},
                 "wall_time": self.wall0 + time.perf_counter() - self.started}
+        if self.compile_time is not None:
+            info["compile_time"] = float(self.compile_time)
         return self.monitor.annotate(to_dataset(times, obs, self.model.structure, self.cfg, info))
 
 
@@ -161,14 +191,21 @@ def simulate(cfg=None, *, progress=None, y0=None, checkpoint=None, resume_from=N
             ``output.checkpoint_interval`` simulated seconds and on a failure or
             interruption; removed when the run completes.
         resume_from: a checkpoint Dataset (:func:`esail_jax.load_checkpoint`) to continue.
-        handle_signals: turn SIGINT/SIGTERM into a clean stop at the next
-            chunk end (status ``interrupted``) instead of an exception.
+        handle_signals: turn SIGINT/SIGTERM into a clean stop (status
+            ``interrupted``) instead of an exception: the running solve ends
+            at its next step (a host callback per step reads the stop flag,
+            :class:`esail_jax.integrate.Watch`), whatever ``output.checkpoint_interval``;
+            the compile time is then measured (``attrs["compile_time"]``).
         stop_at: stop (status ``interrupted``) at the first chunk end at or after this time (s).
 
     The run is integrated in chunks of ``output.checkpoint_interval`` (one
     chunk when unset), each a call of the same compiled :func:`solve`; a
-    resumed run repeats exactly the chunks of an uninterrupted one, so its
-    result is identical. The saved observables of each chunk go through the
+    run stopped at a chunk end and resumed repeats exactly the chunks of an
+    uninterrupted one, so its result is identical. A run stopped inside a
+    chunk (a signal) keeps every save up to the step it stopped at and
+    checkpoints the state there; resumed, it restarts the step-size
+    controller at that time, so it agrees with an uninterrupted run to the
+    solver tolerance rather than bitwise. The saved observables of each chunk go through the
     failure checks of :mod:`esail_jax.failures` (``solver.slack_time``,
     ``solver.constraint_tolerance``, ``solver.on_failure``).
 
@@ -184,8 +221,10 @@ def simulate(cfg=None, *, progress=None, y0=None, checkpoint=None, resume_from=N
     precision.require()
     cfg = config_mod.default_config() if cfg is None else cfg
     model = model_from_config(cfg)
+    options = dataclasses.replace(model.options, interruptible=bool(handle_signals))
     if progress is not None:
-        model = dataclasses.replace(model, options=dataclasses.replace(model.options, progress=bool(progress)))
+        options = dataclasses.replace(options, progress=bool(progress))
+    model = dataclasses.replace(model, options=options)
     run = _Run(cfg, model, y0, resume_from)
     with _signals_caught(handle_signals):
         for t1 in chunk_ends(run.t_now, run.duration, cfg.output.checkpoint_interval):

@@ -66,31 +66,45 @@ def test_chunked_run_matches_a_single_solve(uninterrupted):
     assert diff < 1e-6 * scale + 1e-6
 
 
-def test_sigterm_writes_partial_result_and_checkpoint(tmp_path):
-    """SIGTERM during ``esail run``: partial NetCDF and a checkpoint written, exit status 1."""
-    cfg = _config(**{"output.duration": 4000.0, "output.save_interval": 100.0,
-                     "output.checkpoint_interval": 100.0})
+@pytest.fixture(scope="module")
+def subprocess_cache(tmp_path_factory):
+    """A persistent compilation cache for the ``esail run`` subprocesses (the second loads the first's)."""
+    return {**os.environ, "JAX_COMPILATION_CACHE_DIR": str(tmp_path_factory.mktemp("jax_cache")),
+            "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0"}
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_signal_stops_a_run_within_seconds(sig, tmp_path, subprocess_cache):
+    """SIGINT or SIGTERM during ``esail run`` of a long case with no checkpoint_interval (one chunk):
+    the solve ends at its next step, and within 10 s the process has written the partial NetCDF (every
+    save computed so far) and a checkpoint at the stop time, and exited 1 with no traceback."""
+    cfg = _config(**{"output.duration": 40000.0, "output.save_interval": 10.0, "output.checkpoint_interval": None})
     path = tmp_path / "cfg.toml"
     path.write_text(cfg.to_toml())
-    out = tmp_path / "run.nc"
-    ckpt = tmp_path / "run.nc.ckpt"
-    proc = subprocess.Popen([sys.executable, "-m", "esail_jax.cli", "run", str(path), "-o", str(out)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    out, ckpt = tmp_path / "run.nc", tmp_path / "run.nc.ckpt"
+    proc = subprocess.Popen([sys.executable, "-m", "esail_jax.cli", "run", str(path), "-o", str(out), "--no-progress"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=subprocess_cache)
+    seen = []
     deadline = time.time() + 600
-    while not ckpt.exists() and proc.poll() is None and time.time() < deadline:
-        time.sleep(0.2)
-    assert ckpt.exists(), proc.communicate()[1] if proc.poll() is not None else "no checkpoint in time"
-    proc.send_signal(signal.SIGTERM)
-    _, err = proc.communicate(timeout=600)
+    while time.time() < deadline:  # the message of the first step: compiled, integrating
+        line = proc.stderr.readline()
+        seen.append(line)
+        if not line or "integrating" in line:
+            break
+    assert "integrating" in seen[-1], "".join(seen)
+    time.sleep(4.0)  # ~4000 steps of ~1 ms: a few hundred simulated seconds
+    sent = time.time()
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=120)
+    assert time.time() - sent < 10.0
     assert proc.returncode == 1, err
-    assert "interrupted by SIGTERM" in err and "esail resume" in err
-    assert "Traceback" not in err
+    assert f"interrupted by {sig.name}" in err and "esail resume" in err and "Traceback" not in err
     part = load_checkpoint(ckpt)
     t_stop = part.attrs["checkpoint_time"]
-    assert 100.0 <= t_stop < 4000.0
     import xarray as xr
 
     with xr.open_dataset(out, engine="h5netcdf") as ds:
-        assert ds.attrs["status"] == "interrupted"
-        assert float(ds.time[-1]) == t_stop
+        assert ds.attrs["status"] == "interrupted" and ds.sizes["time"] > 1
+        assert float(ds.time[-1]) <= t_stop < float(ds.time[-1]) + 10.0 < 40000.0
+        np.testing.assert_array_equal(ds.time.values, part.time.values)
     assert not [f for f in os.listdir(tmp_path) if f.startswith(".esail-")]  # no half-written temporaries
