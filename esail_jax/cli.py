@@ -99,9 +99,20 @@ def _log_to_stderr() -> None:
     """Show the package's progress messages (INFO) on stderr."""
     import logging
 
+    class Stderr(logging.StreamHandler):
+        """Writes to whatever ``sys.stderr`` is at the time (not the stream of when it was made)."""
+
+        @property
+        def stream(self):
+            return sys.stderr
+
+        @stream.setter
+        def stream(self, value):
+            pass
+
     logger = logging.getLogger("esail_jax")
     if not logger.handlers:
-        handler = logging.StreamHandler(sys.stderr)
+        handler = Stderr()
         handler.setFormatter(logging.Formatter("%(message)s"))
         logger.addHandler(handler)
         logger.setLevel(logging.INFO)
