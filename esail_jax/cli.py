@@ -173,7 +173,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     from esail_jax.sweep import sweep
 
     ds = sweep(cfg, vary, zip=args.zip, chunk_size=args.chunk_size, cluster=args.cluster,
-               progress=not args.no_progress, mode=args.mode)
+               progress=not args.no_progress, mode=args.mode, handle_signals=args.cluster is None)
     try:
         write_dataset(ds, out)
     except OSError as err:
@@ -182,6 +182,11 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     failed = [i for i, s in enumerate(status) if s != "ok"]
     print(f"sweep: {len(status)} members ({ds.attrs['mode']}, chunk {ds.attrs['chunk_size']}, "
           f"{ds.attrs['devices']} devices) in {ds.attrs['wall_time']:.3g} s; {len(status) - len(failed)} ok -> '{out}'")
+    if "interrupted_by" in ds.attrs:
+        done = sum(s != "interrupted" for s in status)
+        _error(f"interrupted by {ds.attrs['interrupted_by']}: {done} of {len(status)} members finished "
+               f"(all results in '{out}')")
+        return EXIT_FAILURE
     if failed:
         shown = "; ".join(f"member {i}: {status[i]} ({ds['message'].values[i]})" for i in failed[:5])
         more = f"; and {len(failed) - 5} more" if len(failed) > 5 else ""
@@ -223,17 +228,21 @@ def _cmd_tune(args: argparse.Namespace) -> int:
 
     result = tune(
         cfg, keys, objective=args.objective, optimizer=args.optimizer, steps=args.steps,
-        learning_rate=args.learning_rate, objective_kwargs=kwargs, callback=report,
+        learning_rate=args.learning_rate, objective_kwargs=kwargs, callback=report, handle_signals=True,
     )
     try:
         result.write(out, history)
     except OSError as err:
         raise UsageError(f"cannot write output '{out}': {err.strerror or err}") from None
-    print(f"objective {result.objective}: {result.initial_loss:.6e} -> {result.final_loss:.6e} "
+    print(f"objective {result.objective}: {result.initial_loss:.6e} -> best {result.best_loss:.6e} "
           f"({len(result.history) - 1} {result.optimizer} steps)")
     for key in result.keys:
         print(f"{key} = {cfg[key]!r} -> {result.config[key]!r}")
     print(f"wrote {out} and {history}")
+    if result.interrupted:
+        _error(f"interrupted by {result.interrupted} after {len(result.history)} of {args.steps + 1} evaluations; "
+               f"'{out}' holds the best iterate so far")
+        return EXIT_FAILURE
     if not math.isfinite(result.final_loss):
         _error(f"the objective became non-finite (see {history})")
         return EXIT_FAILURE
@@ -247,7 +256,7 @@ def _cmd_sensitivity(args: argparse.Namespace) -> int:
 
     from esail_jax import gradients
     from esail_jax.config import SCHEMA
-    from esail_jax.observables import UNITS
+    from esail_jax.variables import UNITS
 
     of = [o.strip() for o in args.of.split(",") if o.strip()]
     wrt = [k.strip() for k in args.wrt.split(",") if k.strip()]

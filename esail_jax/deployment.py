@@ -8,7 +8,6 @@ that segment: one compile serves any lengths, speed and start
 (docs/model.md section 8).
 """
 
-import dataclasses
 
 import diffrax
 import jax
@@ -75,8 +74,7 @@ def insert_node(state, system, length, new_active):
 
 def solve_deploying(model, y0=None) -> Solution:
     """:func:`esail_jax.simulate.solve` for a deploying sail: one solve per segment in a ``lax.scan``."""
-    structure, params, controls, ts = model.structure, model.params, model.controls, model.ts
-    options = dataclasses.replace(model.options, progress=False)  # a bar per segment would mislead
+    structure, params, controls, ts, options = model.structure, model.params, model.controls, model.ts, model.options
     bounds, segments = deployment_segments(structure, params, controls.duration)
     first = jax.tree.map(lambda x: x[0], segments)
     system0 = assemble(structure, params, first)

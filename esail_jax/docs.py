@@ -3,7 +3,7 @@
 :func:`config_reference` renders ``docs/config.md`` from
 :data:`esail_jax.config.SCHEMA`, :data:`~esail_jax.config.SECTION_DOCS` and
 :data:`~esail_jax.config.RULES`; :func:`results_reference` renders
-``docs/results.md`` from :data:`esail_jax.observables.DIMS`, ``UNITS`` and
+``docs/results.md`` from :data:`esail_jax.variables.DIMS`, ``UNITS`` and
 ``DESCRIPTIONS``, the coordinates that :func:`esail_jax.results.to_dataset`
 writes and the figures of :mod:`esail_jax.plot`. ``tests/test_docs.py``
 checks that the files in ``docs/`` equal what these functions return.
@@ -150,12 +150,12 @@ def _figures_of(var: str) -> str:
 
 def results_reference() -> str:
     """``docs/results.md``: the result variables with dimensions, units and meaning."""
-    from .observables import DESCRIPTIONS, DIMS, UNITS
+    from .variables import DESCRIPTIONS, DIMS, UNITS
 
     lines = [
         "# Result variables",
         "",
-        _NOTICE.format(source="`esail_jax/observables.py` (`DIMS`, `UNITS`, `DESCRIPTIONS`), "
+        _NOTICE.format(source="`esail_jax/variables.py` (`DIMS`, `UNITS`, `DESCRIPTIONS`), "
                               "`esail_jax/results.py` and `esail_jax/plot.py`"),
         "",
         "`es.simulate(cfg)` returns an `xarray.Dataset`; `esail run` writes it as NetCDF-4",

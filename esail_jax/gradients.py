@@ -65,7 +65,7 @@ from . import precision
 from .config import Config, ConfigError
 from .integrate import ADJOINTS, Controls, Solution, SolverOptions
 from .model import Model, model_from_config
-from .observables import DIMS
+from .variables import DIMS
 from .simulate import solve
 from .system import Params, Structure
 
@@ -117,7 +117,7 @@ class ObservablesFn(eqx.Module):
 
     Call with a dict ``{name: scalar}`` over :attr:`names` (missing names keep
     their base value). Returns the dict of saved observables, each
-    ``(len(ts), ...)`` (docs/model.md section 9, :data:`esail_jax.observables.DIMS`).
+    ``(len(ts), ...)`` (docs/model.md section 9, :data:`esail_jax.variables.DIMS`).
     """
 
     model: Model

@@ -15,17 +15,17 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-import os
-import threading
 from collections.abc import Callable
 
 import diffrax
 import equinox as eqx
+import equinox.internal as eqxi
 import jax
 import jax.numpy as jnp
 import numpy as np
 from jax.experimental import io_callback
 
+from . import watch
 from .config import SOLVER_CLASSES
 from .dynamics import State, project, vector_field
 from .observables import observe
@@ -49,9 +49,14 @@ class SolverOptions:
     adaptive: bool = True
     max_steps: int = 10_000_000
     initial_state: str = "unstretched"
-    progress: bool = False
+    progress: bool = False  # report to watch.Watch.on_step every WATCH_EVERY accepted steps
     adjoint: str = "checkpoint"  # a key of ADJOINTS
-    interruptible: bool = False  # end the solve at the next step on a stop request (a host callback per step)
+    interruptible: bool = False  # end the solve at the next report after a stop request
+
+    @property
+    def watched(self) -> bool:
+        """Whether the solve reports to the host (:mod:`esail_jax.watch`): to show progress or to stop on request."""
+        return self.progress or self.interruptible
 
 
 def _float64(x):
@@ -101,8 +106,22 @@ def status_code(result):
     )
 
 
+STOPPED = diffrax.RESULTS.max_steps_rejected
+"""The result a watched solve ends with on a stop request. diffrax has no result for a
+stop from outside, and a step's ``event_occurred`` is overridden by the controller's
+result, so the step reports ``max_steps_rejected``, which only diffrax's
+``ClipStepSizeController`` produces otherwise (never used here)."""
+
+
+def outcome(result):
+    """:func:`status_code` of a solve, with a stop request (:data:`STOPPED`) ``interrupted``."""
+    return jnp.where(result == STOPPED, STATUS.index("interrupted"), status_code(result))
+
+
 def status_message(status: str, t_end: float, duration: float) -> str:
-    """The message of a solver outcome (``ok``, ``max_steps``, ``nonfinite``, ``failed``)."""
+    """The message of a solver outcome (``ok``, ``max_steps``, ``nonfinite``, ``failed``, ``interrupted``)."""
+    if status == "interrupted":
+        return f"interrupted at t = {t_end:.6g} s"
     if status == "max_steps":
         return f"the solver reached solver.max_steps before t = {duration:g} s (stopped at t = {t_end:.6g} s)"
     if status == "nonfinite":
@@ -161,68 +180,68 @@ def project_step(t0, t1, y0, y1, y_error, args, solver_state):
     return project(y1, args, t1), y_error, solver_state
 
 
+WATCH_EVERY = 128
+"""A watched solve calls the host once per this many accepted steps (a host callback costs
+~0.2 ms on XLA:CPU, a step of the paper's sail ~2 ms: under 0.1 % of the run)."""
+
+
+def _ask_host(t0, t1, accepted):
+    """Whether to stop, from the host (:func:`esail_jax.watch.on_step`), every :data:`WATCH_EVERY` accepted steps.
+
+    ``t0``, ``t1``: the attempted step (s); ``accepted``: accepted steps so far.
+    The operands carry no tangent, so reverse- and forward-mode solves can hold it.
+    """
+    operands = jax.lax.stop_gradient((t0, t1, accepted))
+    due = eqxi.nonbatchable(eqxi.unvmap_max(accepted) % WATCH_EVERY == 0)
+    return jax.lax.cond(
+        due,
+        lambda ops: io_callback(watch.on_step, jax.ShapeDtypeStruct((), jnp.bool_), *ops, ordered=False),
+        lambda ops: jnp.bool_(False),
+        operands,
+    )
+
+
 @functools.cache
-def stepper(method: str, after: Callable):
+def stepper(method: str, after: Callable, watched: bool = False):
     """diffrax's ``method`` whose every step ends with ``after``.
 
     ``after(t0, t1, y0, y1, y_error, args, solver_state) -> (y1, y_error, solver_state)``
 
     ``after`` is a module-level function (it is part of the class identity,
     so one class, and one compile, serves every call).
+
+    ``watched``: the solver state also counts accepted steps (a rejected
+    step's state is discarded, so the count holds), and every
+    :data:`WATCH_EVERY` of them the step asks the host whether to stop
+    (:func:`_ask_host`); a stop ends the solve after this step (once
+    accepted) with :data:`STOPPED`, its saves and final state kept.
     """
     base = SOLVERS[method]
 
+    def init(self, terms, t0, t1, y0, args):
+        state = base.init(self, terms, t0, t1, y0, args)
+        return (state, jnp.zeros((), jnp.int64)) if watched else state
+
     def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
+        if watched:
+            solver_state, accepted = solver_state
+            stop = _ask_host(t0, t1, accepted)
         y1, y_error, dense_info, solver_state, result = base.step(
             self, terms, t0, t1, y0, args, solver_state, made_jump
         )
         y1, y_error, solver_state = after(t0, t1, y0, y1, y_error, args, solver_state)
+        if watched:
+            result = diffrax.RESULTS.where(stop, STOPPED, result)
+            solver_state = (solver_state, accepted + 1)
         return y1, y_error, dense_info, solver_state, result
 
-    return type(f"Stepped{base.__name__}", (base,), {"step": step})
+    name = f"{'Watched' if watched else 'Stepped'}{base.__name__}"
+    return type(name, (base,), {"init": init, "step": step})
 
 
 def _nonfinite(t, y, args, **kwargs):
     """Event condition: the state holds a NaN or an infinity."""
     return ~jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves(y)]))
-
-
-class Watch:
-    """The host side of interruptible solves (class attributes: one per process).
-
-    ``stop``: once set, every interruptible solve ends at its next step.
-    ``wakeup_fd``: the read end of a ``signal.set_wakeup_fd`` pipe. A compiled
-    solve holds the main thread, so Python signal handlers run only after it
-    returns; the C-level handler still writes the signal number to this pipe
-    at once, and the per-step callback reads it. ``on_start``: called once
-    from the first step's callback (the solve is compiled and integrating).
-    """
-
-    stop = threading.Event()
-    wakeup_fd: int | None = None
-    on_start: Callable[[], None] | None = None
-
-
-def _stop_now(t):
-    """Host callback of every step of an interruptible solve (at time ``t``): whether to stop."""
-    if Watch.on_start is not None:
-        notify, Watch.on_start = Watch.on_start, None
-        notify()
-    if not Watch.stop.is_set() and Watch.wakeup_fd is not None:
-        try:
-            if os.read(Watch.wakeup_fd, 512):
-                Watch.stop.set()
-        except BlockingIOError:
-            pass
-    return np.bool_(Watch.stop.is_set())
-
-
-def _stop_requested(t, y, args, **kwargs):
-    """Event condition: a stop was asked for (read on the host once per step).
-
-    An ``io_callback`` of ``t``: a side effect XLA must not hoist out of the step loop.
-    """
-    return io_callback(_stop_now, jax.ShapeDtypeStruct((), jnp.bool_), t, ordered=False)
 
 
 def integrate(
@@ -255,10 +274,10 @@ def integrate(
         norm: the controller's error norm (default: diffrax's RMS norm).
         stop_on_nonfinite: end the solve with ``RESULTS.event_occurred`` when the state goes non-finite.
 
-    With ``options.interruptible`` the solve also ends (``RESULTS.event_occurred``,
-    the state at the end of that step saved) at the first step after a stop
-    is asked for (:class:`Watch`); the caller tells the two events apart by
-    ``Watch.stop``.
+    With ``options.progress`` or ``options.interruptible`` the solve reports
+    to the host every :data:`WATCH_EVERY` accepted steps (:mod:`esail_jax.watch`),
+    and ends (:data:`STOPPED`, the state at the end of that step saved) at
+    the first report after a stop is asked for (:func:`outcome`: ``interrupted``).
 
     Returns:
         A :class:`Solution`; ``throw=False``, so a failure is in ``result``.
@@ -268,12 +287,10 @@ def integrate(
         controller = diffrax.PIDController(rtol=controls.rtol, atol=controls.atol, jump_ts=jumps, **kw)
     else:
         controller = diffrax.ConstantStepSize()
-    meter = diffrax.TqdmProgressMeter(refresh_steps=1000) if options.progress else diffrax.NoProgressMeter()
     saveat = diffrax.SaveAt(subs=[diffrax.SubSaveAt(ts=ts, fn=observe_fn), diffrax.SubSaveAt(t1=True)])
-    conditions = ([_nonfinite] if stop_on_nonfinite else []) + ([_stop_requested] if options.interruptible else [])
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(field),
-        stepper(options.method, after)(),
+        stepper(options.method, after, options.watched)(),
         t0=t0,
         t1=t1,
         dt0=controls.dt0,
@@ -282,8 +299,7 @@ def integrate(
         saveat=saveat,
         stepsize_controller=controller,
         max_steps=options.max_steps,
-        event=diffrax.Event(conditions[0] if len(conditions) == 1 else conditions) if conditions else None,
-        progress_meter=meter,
+        event=diffrax.Event(_nonfinite) if stop_on_nonfinite else None,
         adjoint=ADJOINTS[options.adjoint](),
         throw=False,
     )

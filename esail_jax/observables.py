@@ -1,8 +1,8 @@
 """What a run reports at each saved time (docs/model.md section 9).
 
 :func:`observe` maps one state to a dict of named arrays (SI units, body-frame
-quantities in the hub frame ``ObXbYbZb``); :data:`UNITS` and :data:`DIMS`
-describe them for the result file.
+quantities in the hub frame ``ObXbYbZb``); :mod:`esail_jax.variables`
+(``DIMS``, ``UNITS``, ``DESCRIPTIONS``) describes them for the result file.
 """
 
 import jax.numpy as jnp
@@ -12,101 +12,6 @@ from .constants import MU_SUN
 from .dynamics import _unit, evaluate, main_stiffness, tidal_tensor
 from .system import _chain_mass_action, chain_node_masses
 
-DIMS = {
-    "sun_distance": (),
-    "sun_distance_increment": (),
-    "hub_omega_b": ("axis",),
-    "hub_omega_dot_b": ("axis",),
-    "hub_spin_rate": (),
-    "libration_angle": ("tether",),
-    "tension_main": ("tether",),
-    "tension_main_max": ("tether",),
-    "tension_aux": ("aux",),
-    "anchor_force_b": ("tether", "axis"),
-    "thrust_b": ("axis",),
-    "r_cm_b": ("axis",),
-    "r_ct_b": ("axis",),
-    "torque_thrust_b": ("axis",),
-    "torque_tension_b": ("axis",),
-    "spin_rate": (),
-    "nutation_angle": (),
-    "coning_angle": ("tether",),
-    "coning_angle_mean": (),
-    "sail_angle": (),
-    "energy": (),
-    "angular_momentum": ("axis_inertial",),
-    "linear_momentum": ("axis_inertial",),
-    "constraint_residual": ("residual",),
-    "control_torque": (),
-    "control_force": ("tether",),
-    "tether_length_main": ("tether",),
-    "tether_length_aux": ("aux",),
-    "slack_elements": (),
-}
-
-UNITS = {
-    "sun_distance": "m",
-    "sun_distance_increment": "m",
-    "hub_omega_b": "rad/s",
-    "hub_omega_dot_b": "rad/s^2",
-    "hub_spin_rate": "rad/s",
-    "libration_angle": "rad",
-    "tension_main": "N",
-    "tension_main_max": "N",
-    "tension_aux": "N",
-    "anchor_force_b": "N",
-    "thrust_b": "N",
-    "r_cm_b": "m",
-    "r_ct_b": "m",
-    "torque_thrust_b": "N m",
-    "torque_tension_b": "N m",
-    "spin_rate": "rad/s",
-    "nutation_angle": "rad",
-    "coning_angle": "rad",
-    "coning_angle_mean": "rad",
-    "sail_angle": "rad",
-    "energy": "J",
-    "angular_momentum": "kg m^2/s",
-    "linear_momentum": "kg m/s",
-    "constraint_residual": "1",
-    "control_torque": "N m",
-    "control_force": "N",
-    "tether_length_main": "m",
-    "tether_length_aux": "m",
-    "slack_elements": "1",
-}
-
-DESCRIPTIONS = {
-    "sun_distance": "|R| from the Sun to the hub CM",
-    "sun_distance_increment": "|R(t)| - |R(0)|, computed without cancellation",
-    "hub_omega_b": "hub angular velocity, body frame",
-    "hub_omega_dot_b": "hub angular acceleration, body frame",
-    "hub_spin_rate": "hub spin rate w_c about Xb",
-    "libration_angle": "in-plane angle (YbZb) from anchor radius r_i to root tension T_i",
-    "tension_main": "tension of each main tether's root element",
-    "tension_main_max": "largest element tension along each main tether",
-    "tension_aux": "largest element tension along each auxiliary tether",
-    "anchor_force_b": "force of each main tether on the hub at its anchor (Lagrange multiplier), body frame",
-    "thrust_b": "resultant solar-wind thrust, body frame",
-    "r_cm_b": "CM of tethers and remote units relative to the hub CM (34), body frame",
-    "r_ct_b": "centre of thrust: point of the thrust's central axis closest to Ob, body frame",
-    "torque_thrust_b": "(r_ct - r_cm) x F (36), body frame",
-    "torque_tension_b": "sum_i r_i x T_i (37), body frame",
-    "spin_rate": "E-sail spin rate w_t of the remote units about n",
-    "nutation_angle": "angle from hub Xb to the spin-plane normal n",
-    "coning_angle": "angle between each anchor-to-RU chord and the plane normal to n (+ away from the Sun)",
-    "coning_angle_mean": "mean coning angle over main tethers",
-    "sail_angle": "angle between n and the sun line",
-    "energy": "total mechanical energy less the reference orbit's constant (conserved without thrust/control)",
-    "angular_momentum": "angular momentum about the system CM, inertial frame",
-    "linear_momentum": "linear momentum relative to the reference orbit, inertial frame",
-    "constraint_residual": "max |Phi| and max |Phi_q q'| of the hub constraints",
-    "control_torque": "hub control torque about Xb",
-    "control_force": "remote-unit control force along the spin direction n x b_i",
-    "tether_length_main": "deployed (unstretched) main-tether length",
-    "tether_length_aux": "unstretched auxiliary-tether length",
-    "slack_elements": "number of main-tether elements with zero tension",
-}
 
 
 def _chain_potential(chain, l0, rho, tidal):
@@ -175,7 +80,7 @@ def sail_masses(system):
 
 
 def observe(t, state, system):
-    """All observables at time ``t`` (s) for ``state``: a dict of arrays (see :data:`DIMS`)."""
+    """All observables at time ``t`` (s) for ``state``: a dict of arrays (see :data:`esail_jax.variables.DIMS`)."""
     ev = evaluate(t, state, system)
     system = system.at(t)
     s, p = system.structure, system.params

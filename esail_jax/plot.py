@@ -42,6 +42,8 @@ import numpy as np
 import xarray as xr
 from matplotlib.figure import Figure
 
+from .variables import UNITS
+
 __all__ = [
     "FIGURES",
     "PANELS",
@@ -61,17 +63,6 @@ _STYLES = ("-", "--", "-.", ":")
 _DEG = 180.0 / np.pi
 _MAX_LEGEND = 12
 _SECONDS_PER_HOUR = 3600.0
-
-# Units used when a Dataset variable has no ``units`` attribute.
-_FALLBACK_UNITS = {
-    "sun_distance_increment": "m", "libration_angle": "rad", "hub_omega_b": "rad/s",
-    "hub_omega_dot_b": "rad/s^2", "hub_spin_rate": "rad/s", "spin_rate": "rad/s",
-    "tension_main": "N", "tension_aux": "N", "thrust_b": "N", "r_cm_b": "m", "r_ct_b": "m",
-    "torque_thrust_b": "N m", "torque_tension_b": "N m", "nutation_angle": "rad",
-    "coning_angle": "rad", "coning_angle_mean": "rad", "sail_angle": "rad",
-    "control_torque": "N m", "control_force": "N", "tether_length_main": "m",
-    "tether_length_aux": "m",
-}
 
 
 class RunFileError(ValueError):
@@ -102,7 +93,7 @@ def load_run(path: str | os.PathLike) -> xr.Dataset:
 def _check_run(ds: xr.Dataset, name: str) -> None:
     if "time" not in ds.dims:
         raise RunFileError(f"run '{name}' has no 'time' dimension: not an esail_jax result")
-    if not any(v in ds for v in _FALLBACK_UNITS):
+    if not any(v in ds for v in UNITS):
         raise RunFileError(f"run '{name}' holds none of the esail_jax result variables")
 
 
@@ -206,7 +197,7 @@ def _units(runs, var: str) -> str:
     for _, ds in runs:
         if var in ds and "units" in ds[var].attrs:
             return str(ds[var].attrs["units"])
-    return _FALLBACK_UNITS.get(var, "")
+    return UNITS.get(var, "")
 
 
 def _display_unit(unit: str) -> str:

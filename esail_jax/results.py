@@ -13,7 +13,7 @@ from importlib import metadata
 import numpy as np
 import xarray as xr
 
-from .observables import DESCRIPTIONS, DIMS, UNITS
+from .variables import DESCRIPTIONS, DIMS, UNITS
 
 
 def _version():

@@ -12,9 +12,7 @@ packages the saved observables into an ``xarray.Dataset``.
 import dataclasses
 import logging
 import os
-import signal
 import time
-from contextlib import contextmanager
 
 import equinox as eqx
 import jax
@@ -22,13 +20,15 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import config as config_mod
-from . import initial, integrate, precision
+from . import initial, precision
 from .deployment import solve_deploying
 from .dynamics import State
 from .failures import FailureMonitor, settle
-from .integrate import STATUS, Solution, chunk_ends, integrate_system, status_code
+from .integrate import STATUS, Solution, chunk_ends, integrate_system, outcome
 from .model import Model, model_from_config
+from .progress import StepBar
 from .system import assemble
+from .watch import Watch, signals_caught
 from ._callable import make_callable
 
 __all__ = ["resume", "simulate", "solve"]
@@ -55,47 +55,6 @@ def solve(model: Model, y0=None) -> Solution:
     return integrate_system(system, y0, c.start, c.duration, ts, options=model.options, controls=c)
 
 
-class _Interrupt:
-    """SIGINT/SIGTERM seen during a run: acted on at the next chunk boundary."""
-
-    signal = None
-
-    @classmethod
-    def handler(cls, signum, frame):
-        cls.signal = signal.Signals(signum).name
-        integrate.Watch.stop.set()
-
-
-@contextmanager
-def _signals_caught(enabled):
-    """While the block runs (if ``enabled``): SIGINT/SIGTERM stop the running solve at its next step.
-
-    The C-level handler writes to a wakeup pipe that the solve's per-step
-    callback reads (:class:`esail_jax.integrate.Watch`); the Python handler
-    records the signal's name once the solve has returned.
-    """
-    if not enabled:
-        yield
-        return
-    _Interrupt.signal = None
-    integrate.Watch.stop.clear()
-    read, write = os.pipe()
-    os.set_blocking(read, False)
-    os.set_blocking(write, False)
-    previous = {sig: signal.signal(sig, _Interrupt.handler) for sig in (signal.SIGINT, signal.SIGTERM)}
-    old_fd = signal.set_wakeup_fd(write)
-    integrate.Watch.wakeup_fd = read
-    try:
-        yield
-    finally:
-        signal.set_wakeup_fd(old_fd)
-        integrate.Watch.wakeup_fd = None
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
-        os.close(read)
-        os.close(write)
-
-
 _STEP_COUNTS = ("num_steps", "num_accepted_steps", "num_rejected_steps")
 
 
@@ -109,7 +68,7 @@ class _Run:
         self.pieces, self.t_now, self.stats, self.wall0 = [], 0.0, np.zeros(3, np.int64), 0.0
         self.status, self.message = "ok", "the run completed"
         self.monitor = FailureMonitor(cfg)
-        self.first_chunk, self.compile_time = True, None  # measured by interruptible runs
+        self.first_chunk, self.compile_time = True, None  # measured by watched runs
         if resume_from is not None:
             self.t_now = float(resume_from.attrs["checkpoint_time"])
             self.y0 = State(jnp.asarray(resume_from["state_q"].values), jnp.asarray(resume_from["state_qd"].values))
@@ -124,8 +83,8 @@ class _Run:
     def started_integrating(self, t0, t1):
         """The first step of the first chunk: record the compile time and say so (from the solve's callback)."""
         self.compile_time = (self.compile_time or 0.0) + time.perf_counter() - t0
-        log.info("esail: compiled in %.1f s; integrating t = %g .. %g s (Ctrl-C stops and keeps the result)",
-                 self.compile_time, self.t_now, t1)
+        hint = " (Ctrl-C stops and keeps the result)" if self.model.options.interruptible else ""
+        log.info("esail: compiled in %.1f s; integrating t = %g .. %g s%s", self.compile_time, self.t_now, t1, hint)
 
     @property
     def done(self):
@@ -136,10 +95,10 @@ class _Run:
         chunk = eqx.tree_at(lambda m: (m.controls.start, m.controls.duration), self.model,
                             (jnp.asarray(self.t_now, jnp.float64), jnp.asarray(t1, jnp.float64)))
         t0 = time.perf_counter()
-        if self.first_chunk and self.model.options.interruptible:
-            integrate.Watch.on_start = lambda: self.started_integrating(t0, t1)
+        if self.first_chunk and self.model.options.watched:
+            Watch.on_start = lambda: self.started_integrating(t0, t1)
         sol = solve(chunk, self.y0)  # compiles on first use
-        integrate.Watch.on_start = None
+        Watch.on_start = None
         self.first_chunk = False
         obs = jax.tree.map(np.asarray, sol.observables)
         self.stats += [int(sol.stats[k]) for k in _STEP_COUNTS]
@@ -147,10 +106,9 @@ class _Run:
         lo = ts > self.t_now * (1 + 1e-12) + 1e-12 if self.pieces else ts >= self.t_now - 1e-12
         keep = lo & (ts <= t_end * (1 + 1e-12) + 1e-12)
         times, piece = ts[keep], {k: v[keep] for k, v in obs.items()}
-        status = STATUS[int(status_code(sol.result))]
-        final_finite = all(np.all(np.isfinite(np.asarray(x))) for x in jax.tree.leaves(sol.final))
-        if status == "nonfinite" and integrate.Watch.stop.is_set() and final_finite:
-            status = "ok"  # the stop event, not a non-finite state: interrupt_if_asked names it
+        status = STATUS[int(outcome(sol.result))]
+        if status == "interrupted":
+            status = "ok"  # interrupt_if_asked names the signal
         kept, self.status, self.message = settle(times, piece, status, t_end, self.duration, self.monitor)
         times, piece = times[:kept], {k: v[:kept] for k, v in piece.items()}
         if self.status in ("slack", "constraint"):  # the run ends at the save that failed
@@ -160,9 +118,9 @@ class _Run:
 
     def interrupt_if_asked(self, stop_at):
         """Stop (status ``interrupted``) on a caught signal or at ``stop_at`` (s), unless already done."""
-        asked = _Interrupt.signal or (stop_at is not None and self.t_now >= stop_at - 1e-9)
+        asked = Watch.signal or (stop_at is not None and self.t_now >= stop_at - 1e-9)
         if self.status == "ok" and asked and self.t_now < self.duration * (1 - 1e-12):
-            why = f"interrupted by {_Interrupt.signal}" if _Interrupt.signal else "stopped as asked"
+            why = f"interrupted by {Watch.signal}" if Watch.signal else "stopped as asked"
             self.status, self.message = "interrupted", f"{why} at t = {self.t_now:.6g} s"
 
     def dataset(self):
@@ -185,7 +143,8 @@ def simulate(cfg=None, *, progress=None, y0=None, checkpoint=None, resume_from=N
 
     Arguments:
         cfg: a :class:`esail_jax.Config` (default: the paper's case).
-        progress: show a progress bar (default: ``output.progress``).
+        progress: show a progress bar in simulated time with the step size,
+            the share of rejected steps and the time left (default: ``output.progress``).
         y0: optional initial :class:`~esail_jax.dynamics.State`.
         checkpoint: path of a checkpoint file rewritten (atomically) after every
             ``output.checkpoint_interval`` simulated seconds and on a failure or
@@ -193,8 +152,8 @@ def simulate(cfg=None, *, progress=None, y0=None, checkpoint=None, resume_from=N
         resume_from: a checkpoint Dataset (:func:`esail_jax.load_checkpoint`) to continue.
         handle_signals: turn SIGINT/SIGTERM into a clean stop (status
             ``interrupted``) instead of an exception: the running solve ends
-            at its next step (a host callback per step reads the stop flag,
-            :class:`esail_jax.integrate.Watch`), whatever ``output.checkpoint_interval``;
+            within :data:`~esail_jax.integrate.WATCH_EVERY` steps (a host callback reads the stop flag,
+            :mod:`esail_jax.watch`), whatever ``output.checkpoint_interval``;
             the compile time is then measured (``attrs["compile_time"]``).
         stop_at: stop (status ``interrupted``) at the first chunk end at or after this time (s).
 
@@ -226,15 +185,22 @@ def simulate(cfg=None, *, progress=None, y0=None, checkpoint=None, resume_from=N
         options = dataclasses.replace(options, progress=bool(progress))
     model = dataclasses.replace(model, options=options)
     run = _Run(cfg, model, y0, resume_from)
-    with _signals_caught(handle_signals):
-        for t1 in chunk_ends(run.t_now, run.duration, cfg.output.checkpoint_interval):
-            run.advance(t1)
-            run.interrupt_if_asked(stop_at)
-            resumable = run.status in ("ok", "interrupted", "max_steps")
-            if checkpoint is not None and resumable and not (run.done and run.status == "ok"):
-                write_checkpoint(run.dataset(), run.y0, run.t_now, checkpoint)
-            if run.status != "ok":
-                break
+    bar = StepBar(run.t_now, run.duration) if options.progress else None
+    Watch.on_step = None if bar is None else bar.step
+    try:
+        with signals_caught(handle_signals):
+            for t1 in chunk_ends(run.t_now, run.duration, cfg.output.checkpoint_interval):
+                run.advance(t1)
+                run.interrupt_if_asked(stop_at)
+                resumable = run.status in ("ok", "interrupted", "max_steps")
+                if checkpoint is not None and resumable and not (run.done and run.status == "ok"):
+                    write_checkpoint(run.dataset(), run.y0, run.t_now, checkpoint)
+                if run.status != "ok":
+                    break
+    finally:
+        Watch.on_step = None
+        if bar is not None:
+            bar.close(run.t_now, int(run.stats[1]))
     if checkpoint is not None and run.status == "ok" and os.path.exists(checkpoint):
         os.remove(checkpoint)
     return run.dataset()

@@ -62,11 +62,13 @@ from . import initial, precision
 from .config import STRUCTURAL_KEYS, Config, ConfigError
 from .dynamics import project, vector_field
 from .failures import FailureMonitor, settle
-from .integrate import STATUS, Controls, integrate, jump_times, status_code
+from .integrate import STATUS, Controls, integrate, jump_times, outcome
 from .model import Model, model_from_config
-from .observables import DESCRIPTIONS, DIMS, UNITS, observe
+from .observables import observe
 from .simulate import solve
 from .system import Params, assemble
+from .variables import DESCRIPTIONS, DIMS, UNITS
+from .watch import Watch, signals_caught, stop_requested
 from ._callable import make_callable
 
 __all__ = ["STATUS", "STRUCTURAL_KEYS", "BlockResult", "SweepPlan", "plan_sweep", "solve_block", "sweep"]
@@ -330,7 +332,7 @@ def _block_shared(structure, options, params, controls, ts):
     t_dead = sol.final[1]
     killed = jnp.isfinite(t_dead)
     t_end = jnp.where(killed, t_dead, sol.t_end)
-    code = jnp.where(killed, _NONFINITE, status_code(sol.result))
+    code = jnp.where(killed, _NONFINITE, outcome(sol.result))
     steps = jnp.broadcast_to(sol.stats["num_steps"], (size,))
     return BlockResult(obs, t_end, code, steps)
 
@@ -340,7 +342,7 @@ def _block_independent(structure, options, params, controls, ts):
         return solve(Model(structure=structure, options=options, params=p, controls=c, ts=ts))
 
     sol = jax.vmap(member)(params, controls)
-    return BlockResult(sol.observables, sol.t_end, status_code(sol.result), sol.stats["num_steps"])
+    return BlockResult(sol.observables, sol.t_end, outcome(sol.result), sol.stats["num_steps"])
 
 
 def _block(structure, options, mode, params, controls, ts):
@@ -479,6 +481,7 @@ def sweep(
     cluster=None,
     progress: bool = False,
     mode: str = "shared",
+    handle_signals: bool = False,
 ):
     """Run many members of one structure, batched, and return one ``xarray.Dataset``.
 
@@ -500,6 +503,10 @@ def sweep(
         progress: a progress bar over dispatched block groups (tqdm).
         mode: ``"shared"`` (one step size per block: fast) or ``"independent"``
             (``vmap`` of the single-run solve: per-member steps, slower).
+        handle_signals: turn SIGINT/SIGTERM into a clean stop (local devices
+            only): the running blocks end within 128 steps and keep what they
+            computed (status ``interrupted``), blocks not started are
+            ``interrupted`` at t = 0, and the Dataset is returned as usual.
 
     Returns:
         An ``xarray.Dataset`` with dimensions ``sweep``, ``time``, ...; a
@@ -515,6 +522,7 @@ def sweep(
     precision.require()
     plan = plan_sweep(cfg, vary, zip=zip, mode=mode)
     start = time.perf_counter()
+    signal_name = None
     if cluster is not None:
         out, chunk, n_dev = _run_cluster(plan, cluster, chunk_size, memory_budget, progress)
     else:
@@ -522,9 +530,16 @@ def sweep(
         if not devices:
             raise ConfigError("sweep: no devices given")
         chunk = _chunk_size(plan, chunk_size, memory_budget, len(devices))
-        out, n_dev = _run_local(plan, chunk, devices, progress), len(devices)
+        if handle_signals:
+            plan = dataclasses.replace(plan, options=dataclasses.replace(plan.options, interruptible=True))
+        with signals_caught(handle_signals):
+            out, n_dev = _run_local(plan, chunk, devices, progress), len(devices)
+            signal_name = (Watch.signal or "a signal") if Watch.stop.is_set() else None
     wall = time.perf_counter() - start
-    return _dataset(plan, out, chunk, n_dev, wall)
+    ds = _dataset(plan, out, chunk, n_dev, wall)
+    if signal_name is not None and "interrupted" in ds["status"].values:
+        ds.attrs["interrupted_by"] = signal_name
+    return ds
 
 
 def _bar(total, progress, unit):
@@ -547,9 +562,20 @@ def _run_local(plan, chunk, devices, progress):
         pieces.append(_run_group(plan.structure, plan.options, plan.mode, _take(params, sl), _take(controls, sl), ts, group))
         if bar is not None:
             bar.update(len(group))
+        if plan.options.interruptible and stop_requested():
+            pieces.append(_not_started(pieces[0], n - sl.stop))
+            break
     if bar is not None:
         bar.close()
     return jax.tree.map(lambda *xs: np.concatenate(xs)[: plan.size], *pieces)
+
+
+def _not_started(like: BlockResult, count: int) -> BlockResult:
+    """``count`` members a stop request kept from starting: ``interrupted`` at t = 0, nothing saved."""
+    return BlockResult(
+        {k: np.full((count,) + v.shape[1:], np.nan) for k, v in like.observables.items()},
+        np.zeros(count), np.full(count, STATUS.index("interrupted")), np.zeros(count, np.int64),
+    )
 
 
 def _client(cluster):

@@ -49,6 +49,8 @@ import optax
 from . import config as config_mod
 from .config import Config, ConfigError
 from .gradients import CONFIG_KEYS, observables_fn
+from .model import model_from_config
+from .watch import Watch, signals_caught, stop_requested
 from ._callable import make_callable
 
 __all__ = ["OBJECTIVES", "TuneResult", "nutation", "spin_rate_tracking", "tune"]
@@ -86,10 +88,12 @@ OBJECTIVES: dict[str, Callable] = {"spin_rate": spin_rate_tracking, "nutation": 
 class TuneResult:
     """What :func:`tune` found.
 
-    ``config``: the tuned Config; ``params``: tuned values by key;
-    ``history``: loss at each iterate (``steps + 1`` entries: the start and
-    after every step); ``values``: the iterates (``steps + 1`` rows, one
-    column per key); ``keys``, ``objective``, ``optimizer``.
+    ``config``: the tuned Config, at the iterate with the lowest finite loss;
+    ``params``: its values by key; ``history``: loss at each iterate
+    (``steps + 1`` entries: the start and after every step; fewer when the
+    run stopped early); ``values``: the iterates (one row per loss, one
+    column per key); ``keys``, ``objective``, ``optimizer``;
+    ``interrupted``: the signal that stopped the tuning (``None``: it ran to the end).
     """
 
     config: Config
@@ -99,12 +103,16 @@ class TuneResult:
     values: np.ndarray
     objective: str
     optimizer: str
+    interrupted: str | None = None
 
     @property
     def best_params(self) -> dict:
-        """The iterate with the lowest finite loss (Adam with a constant rate may end past it)."""
-        losses = np.where(np.isfinite(self.history), self.history, np.inf)
-        return dict(zip(self.keys, (float(v) for v in self.values[int(np.argmin(losses))])))
+        """The iterate with the lowest finite loss (Adam with a constant rate may end past it): ``params``."""
+        return dict(zip(self.keys, (float(v) for v in self.values[_best(self.history)])))
+
+    @property
+    def best_loss(self) -> float:
+        return float(self.history[_best(self.history)])
 
     @property
     def initial_loss(self) -> float:
@@ -123,7 +131,8 @@ class TuneResult:
         history_path = Path(history_path) if history_path else toml_path.with_suffix(".history.csv")
         header = (
             f"# tuned by esail_jax.tune: objective {self.objective}, optimizer {self.optimizer}, "
-            f"{len(self.history) - 1} steps, loss {self.initial_loss:.6g} -> {self.final_loss:.6g}\n"
+            f"{len(self.history) - 1} steps, loss {self.initial_loss:.6g} -> best {self.best_loss:.6g}"
+            f"{f', interrupted by {self.interrupted}' if self.interrupted else ''}\n"
         )
         _atomic_write(toml_path, header + self.config.to_toml())
         rows = [["step", "loss", *self.keys]]
@@ -131,6 +140,12 @@ class TuneResult:
             rows.append([str(i), repr(float(loss)), *(repr(float(v)) for v in vals)])
         _atomic_write(history_path, "".join(",".join(r) + "\n" for r in rows))
         return toml_path, history_path
+
+
+def _best(history) -> int:
+    """Index of the lowest finite loss (0 when none is finite: the start)."""
+    losses = np.where(np.isfinite(history), history, np.inf)
+    return int(np.argmin(losses)) if np.isfinite(losses).any() else 0
 
 
 def _atomic_write(path: Path, text: str) -> None:
@@ -242,6 +257,7 @@ def tune(
     objective_kwargs: dict | None = None,
     max_steps: int | None = None,
     callback: Callable[[int, float, dict], None] | None = None,
+    handle_signals: bool = False,
 ) -> TuneResult:
     """Tune continuous config keys to minimise an objective of a run.
 
@@ -260,6 +276,10 @@ def tune(
             (e.g. ``{"effort_weight": 0.1}``).
         max_steps: solver step bound (sets the reverse-mode checkpoints).
         callback: called as ``callback(step, loss, values)`` after each step.
+        handle_signals: turn SIGINT/SIGTERM into a clean stop: the running
+            gradient solve ends within 128 steps, its iterate is dropped, and
+            the result holds the iterates completed so far (``interrupted``
+            names the signal).
 
     Returns:
         A :class:`TuneResult` (tuned Config, loss history, iterates).
@@ -295,29 +315,39 @@ def tune(
     if not (isinstance(learning_rate, (int, float)) and math.isfinite(learning_rate) and learning_rate > 0):
         raise ConfigError(f"learning_rate = {learning_rate!r}: must be a finite number > 0")
 
-    f = observables_fn(cfg, wrt=keys, adjoint="checkpoint", max_steps=max_steps)
+    # Always watched, so that the API and the CLI (which handles signals) share one compile;
+    # the watch costs one host call per WATCH_EVERY solver steps.
+    options = dataclasses.replace(model_from_config(cfg).options, interruptible=True)
+    f = observables_fn(cfg, wrt=keys, adjoint="checkpoint", max_steps=max_steps, options=options)
     problem = _Problem(f=f, base=f.values0, scales=_scales(cfg, keys, f.values0), objective=fn)
     x = {k: jnp.zeros((), jnp.float64) for k in keys}
     opt = _optimizer(optimizer, float(learning_rate))
     step_fn = _lbfgs_step if optimizer == "lbfgs" else _adam_like_step
     state = opt.init(x)
     losses, iterates = [], []
-    for i in range(steps + 1):
-        iterates.append([float(v) for v in problem.values(x).values()])
-        x_new, state_new, loss = step_fn(problem, opt, x, state)
-        losses.append(float(loss))
-        if i == steps or not math.isfinite(losses[-1]):
-            break
-        x, state = x_new, state_new
-        if callback is not None:
-            callback(i, losses[-1], dict(zip(keys, iterates[-1])))
-    finite = [i for i, loss in enumerate(losses) if math.isfinite(loss)]
-    last = finite[-1] if finite else 0  # a failed run: keep the last iterate that ran
-    tuned = dict(zip(keys, iterates[last]))
+    with signals_caught(handle_signals):
+        for i in range(steps + 1):
+            if stop_requested():
+                break
+            values = [float(v) for v in problem.values(x).values()]
+            x_new, state_new, loss = step_fn(problem, opt, x, state)
+            if stop_requested():  # the solve behind this loss stopped early
+                break
+            iterates.append(values)
+            losses.append(float(loss))
+            if i == steps or not math.isfinite(losses[-1]):
+                break
+            x, state = x_new, state_new
+            if callback is not None:
+                callback(i, losses[-1], dict(zip(keys, iterates[-1])))
+        interrupted = (Watch.signal or "a signal") if Watch.stop.is_set() else None
+    if not iterates:  # stopped before the first loss: the start, not evaluated
+        iterates, losses = [[float(v) for v in problem.values(x).values()]], [math.nan]
+    tuned = dict(zip(keys, iterates[_best(losses)]))
     new_cfg = cfg.replace(**{k: _in_range(k, v) for k, v in tuned.items()})
     return TuneResult(
         config=new_cfg, keys=keys, params=tuned, history=np.asarray(losses),
-        values=np.asarray(iterates), objective=name, optimizer=optimizer,
+        values=np.asarray(iterates), objective=name, optimizer=optimizer, interrupted=interrupted,
     )
 
 

@@ -56,6 +56,26 @@ def test_check_and_help_do_not_import_jax(tmp_path):
     assert out.stdout.split()[-2:] == ["False", "False"], out.stdout
 
 
+def test_plot_does_not_import_jax(tmp_path):
+    """``esail plot`` reads a result file and draws it with numpy, xarray and matplotlib only."""
+    import xarray as xr
+
+    path = tmp_path / "run.nc"
+    t = np.linspace(0.0, 100.0, 11)
+    xr.Dataset({"spin_rate": ("time", 0.005 + 1e-5 * np.sin(t), {"units": "rad/s"}),
+                "hub_spin_rate": ("time", 0.005 + 2e-5 * np.cos(t), {"units": "rad/s"})},
+               coords={"time": ("time", t, {"units": "s"})}).to_netcdf(path)
+    code = (
+        "import sys\n"
+        "from esail_jax import cli\n"
+        f"assert cli.main(['plot', {str(path)!r}, '-o', {str(tmp_path / 'fig')!r}, '--figures', 'spin_rates']) == 0\n"
+        "print('jax' in sys.modules)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
+    assert out.stdout.split()[-1] == "False", out.stdout
+    assert (tmp_path / "fig" / "spin_rates.png").stat().st_size > 1000
+
+
 def test_every_params_field_is_set_by_one_key_or_derived():
     fields = [f.name for f in Params.__dataclass_fields__.values()]
     mapped = [field for field, _ in C.PARAM_KEYS.values()]

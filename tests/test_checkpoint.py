@@ -66,26 +66,21 @@ def test_chunked_run_matches_a_single_solve(uninterrupted):
     assert diff < 1e-6 * scale + 1e-6
 
 
-@pytest.fixture(scope="module")
-def subprocess_cache(tmp_path_factory):
-    """A persistent compilation cache for the ``esail run`` subprocesses (the second loads the first's)."""
-    return {**os.environ, "JAX_COMPILATION_CACHE_DIR": str(tmp_path_factory.mktemp("jax_cache")),
-            "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0"}
-
-
+@pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
-def test_signal_stops_a_run_within_seconds(sig, tmp_path, subprocess_cache):
+def test_signal_stops_a_run_within_seconds(sig, tmp_path):
     """SIGINT or SIGTERM during ``esail run`` of a long case with no checkpoint_interval (one chunk):
     the solve ends at its next step (~1 ms), and the process writes the partial NetCDF (every save
     computed so far) and a checkpoint at the stop time and exits 1 with no traceback. Measured on a
     loaded 2-core box: 11.2-11.3 s from the signal to the exit, nearly all of it the two NetCDF writes
     and interpreter shutdown; 30 s bounds it without depending on the machine's load."""
-    cfg = _config(**{"output.duration": 40000.0, "output.save_interval": 10.0, "output.checkpoint_interval": None})
+    cfg = _config(**{"output.duration": 40000.0, "output.save_interval": 10.0, "output.checkpoint_interval": None,
+                     "output.progress": True})
     path = tmp_path / "cfg.toml"
     path.write_text(cfg.to_toml())
     out, ckpt = tmp_path / "run.nc", tmp_path / "run.nc.ckpt"
-    proc = subprocess.Popen([sys.executable, "-m", "esail_jax.cli", "run", str(path), "-o", str(out), "--no-progress"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=subprocess_cache)
+    proc = subprocess.Popen([sys.executable, "-m", "esail_jax.cli", "run", str(path), "-o", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     seen = []
     deadline = time.time() + 600
     while time.time() < deadline:  # the message of the first step: compiled, integrating
@@ -101,6 +96,7 @@ def test_signal_stops_a_run_within_seconds(sig, tmp_path, subprocess_cache):
     assert time.time() - sent < 30.0
     assert proc.returncode == 1, err
     assert f"interrupted by {sig.name}" in err and "esail resume" in err and "Traceback" not in err
+    assert "esail run:" in err and "dt = " in err and "rejected)" in err  # the progress bar drew
     part = load_checkpoint(ckpt)
     t_stop = part.attrs["checkpoint_time"]
     import xarray as xr

@@ -7,7 +7,7 @@ import pytest
 
 from esail_jax import config as C
 from esail_jax import docs
-from esail_jax.observables import DESCRIPTIONS, DIMS, UNITS
+from esail_jax.variables import DESCRIPTIONS, DIMS, UNITS
 
 REPO = Path(__file__).resolve().parents[1]
 DOCS = REPO / "docs"

@@ -61,6 +61,7 @@ def test_notebook_matches_its_script():
         "examples/explore.ipynb is stale: run `python tests/test_notebook.py`")
 
 
+@pytest.mark.slow
 def test_notebook_executes_without_errors(tmp_path):
     nbformat = pytest.importorskip("nbformat")
     nbclient = pytest.importorskip("nbclient")

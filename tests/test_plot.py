@@ -1,7 +1,7 @@
 """Figures from run results: es.plot and ``esail plot`` (no simulation: synthetic runs).
 
 The runs are built by ``results.to_dataset`` -- the function ``simulate``
-packages its output with -- from every name in ``observables.DIMS``, so they
+packages its output with -- from every name in ``variables.DIMS``, so they
 have exactly the variables, dimensions, units and attributes of a real run,
 with known values (smooth functions of time) that the tests read back from
 the drawn lines. No compile is needed.
@@ -18,7 +18,7 @@ import xarray as xr
 import esail_jax.plot as ep
 from esail_jax.cli import main
 from esail_jax.config import Config
-from esail_jax.observables import DIMS
+from esail_jax.variables import DIMS
 from esail_jax.results import to_dataset, write_dataset
 
 REPO = Path(__file__).resolve().parents[1]

@@ -258,6 +258,7 @@ _MULTI = textwrap.dedent("""
 """)
 
 
+@pytest.mark.slow
 def test_four_devices_equal_one(result, tmp_path):
     """XLA_FLAGS=--xla_force_host_platform_device_count=4: shard_map over the blocks gives the
     one-device numbers. Not bitwise: the sharded program is fused differently by XLA, and the
@@ -277,6 +278,7 @@ def test_four_devices_equal_one(result, tmp_path):
         assert list(multi.status.values) == ["ok"] * 6
 
 
+@pytest.mark.slow
 def test_local_dask_cluster_equals_in_process(result, cfg, cache_dir):
     """Two worker processes (LocalCluster, processes=True) run the blocks; results assembled in order."""
     distributed = pytest.importorskip("distributed")
@@ -338,7 +340,8 @@ def test_cli_needs_vary_and_output(base_toml, tmp_path, capsys, no_compile):
 
 
 def test_cli_sweep_writes_the_dataset(base_toml, tmp_path, capsys, result):
-    """Same members and block shape as the module sweep (no new compile); the file holds them."""
+    """Same members and block shape as the module sweep; the file holds them, bitwise the module's
+    (the CLI's solve is watched, so Ctrl-C stops it: the same steps plus a host report every 128)."""
     out = tmp_path / "cli.nc"
     rc = main(["sweep", str(base_toml), "--vary", "attitude.sail_angle_deg=0,20,40", "--vary", "hub.spin_rate=0.004,0.006",
                "--chunk-size", str(CHUNK), "-o", str(out)])

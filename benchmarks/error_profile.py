@@ -1,0 +1,119 @@
+"""Which state components limit the explicit step: the error test of one Dopri8 step, by group.
+
+Integrates a case in chunks (Dopri8, the config's tolerances) and, at each
+chunk end, tries single Dopri8 steps of sizes ``--dt-min`` .. ``--dt-max``
+from that state. For each it splits the controller's squared RMS error
+(``sum (err / (atol + rtol max(|y0|, |y1|)))^2 / size``) by component group:
+hub coordinates and rates, main-tether nodes along and across the tether,
+remote-unit nodes, aux nodes. Prints, per chunk end, the largest step whose
+error passes (norm <= 1) and each group's share of the error at the first
+step that fails; written to ``results/error_profile.txt`` (or ``--out``).
+
+    python benchmarks/error_profile.py                         # paper case, alpha = 30 deg, nominal start
+    python benchmarks/error_profile.py --start equilibrium --duration 600
+"""
+
+import argparse
+import os
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import esail_jax as es
+from esail_jax.dynamics import project, vector_field
+from esail_jax.model import model_from_config
+from esail_jax.simulate import solve
+from esail_jax.system import assemble
+
+
+def groups(structure):
+    """Column index arrays of Q by part: hub, main nodes (without the RU node), RU nodes, aux nodes."""
+    ne, n = structure.main_elements, structure.count
+    main = 4 + np.arange(n * ne).reshape(n, ne)
+    return {"hub": np.arange(4), "main": main[:, :-1].ravel(), "ru": main[:, -1], "aux": np.arange(4 + n * ne, structure.n_points)}
+
+
+def tangents(q, structure):
+    """Unit vector along each main-tether node's element towards the hub (3, n*ne), from positions (3, n)."""
+    ne, n = structure.main_elements, structure.count
+    nodes = q[:, 4:4 + n * ne].reshape(3, n, ne)
+    prev = jnp.concatenate([jnp.broadcast_to(q[:, :1, None], (3, n, 1)), nodes[:, :, :-1]], axis=2)
+    d = nodes - prev
+    return (d / jnp.linalg.norm(d, axis=0, keepdims=True)).reshape(3, n * ne)
+
+
+def shares(y0, y1, err, rtol, atol, structure):
+    """(norm, {group: share of the squared RMS error}) of one step."""
+    out = {}
+    size = y0.q.size + y0.qd.size
+    tan = tangents(y0.q, structure)
+    for part, name in ((lambda s: s.q, "q"), (lambda s: s.qd, "qd")):
+        a, b, e = part(y0), part(y1), part(err)
+        scaled = e / (atol + rtol * jnp.maximum(jnp.abs(a), jnp.abs(b)))
+        for g, cols in groups(structure).items():
+            s = scaled[:, cols]
+            if g in ("main", "ru"):
+                t = tan[:, cols - 4]
+                along = jnp.sum(s * t, axis=0)
+                out[f"{g}_{name}_axial"] = float(jnp.sum(along ** 2))
+                out[f"{g}_{name}_transverse"] = float(jnp.sum(s ** 2) - jnp.sum(along ** 2))
+            else:
+                out[f"{g}_{name}"] = float(jnp.sum(s ** 2))
+    total = sum(out.values())
+    return float(np.sqrt(total / size)), {k: v / total for k, v in out.items()}
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--duration", type=float, default=900.0)
+    p.add_argument("--chunk", type=float, default=60.0)
+    p.add_argument("--alpha", type=float, default=30.0)
+    p.add_argument("--start", default="unstretched", choices=("unstretched", "equilibrium"))
+    p.add_argument("--dt-min", type=float, default=0.005)
+    p.add_argument("--dt-max", type=float, default=5.0)
+    p.add_argument("--out", default="results/error_profile.txt")
+    args = p.parse_args()
+
+    cfg = es.default_config().replace(**{"attitude.sail_angle_deg": args.alpha, "initial.state": args.start,
+                                         "output.duration": args.chunk, "output.save_interval": args.chunk,
+                                         "output.progress": False})
+    model = model_from_config(cfg)
+    system = assemble(model.structure, model.params)
+    rtol, atol = float(model.controls.rtol), float(model.controls.atol)
+    term, solver = diffrax.ODETerm(vector_field), diffrax.Dopri8()
+
+    @jax.jit
+    def trial(t, y, dt):
+        y1, err, _, _, _ = solver.step(term, t, t + dt, y, system, None, False)
+        return project(y1, system, t + dt), err
+
+    dts = np.geomspace(args.dt_min, args.dt_max, 25)
+    lines = [f"error profile: paper case, alpha = {args.alpha:g} deg, {args.start} start, rtol {rtol:g}, atol {atol:g}",
+             "t (s) | largest passing dt (s) | steps taken in the chunk | error shares at the first failing dt (> 5 %)"]
+    y, t = None, 0.0
+    while t < args.duration - 1e-9:
+        chunk = eqx.tree_at(lambda m: (m.controls.start, m.controls.duration), model,
+                            (jnp.asarray(t, jnp.float64), jnp.asarray(t + args.chunk, jnp.float64)))
+        sol = solve(chunk, y)
+        y, t = sol.final, float(sol.t_end)
+        passing, fail = 0.0, None
+        for dt in dts:
+            y1, err = trial(t, y, dt)
+            norm, sh = shares(y, y1, err, rtol, atol, model.structure)
+            if norm <= 1.0:
+                passing = dt
+            elif fail is None:
+                fail = (dt, sh)
+        detail = ", ".join(f"{k} {v:.0%}" for k, v in sorted(fail[1].items(), key=lambda kv: -kv[1]) if v > 0.05) if fail else "-"
+        lines.append(f"{t:7.0f} | {passing:8.3g} | {int(sol.stats['num_steps']):7d} | {detail}")
+        print(lines[-1], flush=True)
+    os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)
+    with open(args.out, "w") as fh:
+        fh.write("\n".join(lines) + "\n")
+
+
+if __name__ == "__main__":
+    main()
