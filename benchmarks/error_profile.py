@@ -87,7 +87,8 @@ def main():
 
     @jax.jit
     def trial(t, y, dt):
-        y1, err, _, _, _ = solver.step(term, t, t + dt, y, system, None, False)
+        state = solver.init(term, t, t + dt, y, system)
+        y1, err, _, _, _ = solver.step(term, t, t + dt, y, system, state, False)
         return project(y1, system, t + dt), err
 
     dts = np.geomspace(args.dt_min, args.dt_max, 25)
