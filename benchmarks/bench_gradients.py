@@ -44,6 +44,8 @@ import subprocess
 import sys
 import time
 
+from _table import write_table
+
 WRT = (
     "control.gain_hub", "control.gain_remote", "control.desired_spin_rate", "attitude.spin_plane_offset",
     "attitude.sail_angle_deg", "main_tether.length", "main_tether.youngs_modulus",
@@ -170,11 +172,7 @@ def main():
             f"{r['first']:10.1f} {r['run']:8.2f} {r['cpu']:8.2f} {ratio_cpu:10.2f} {ratio:11.2f} "
             f"{r['rss_mib']:12.0f} {r['finite']}"
         )
-    text = "\n".join(lines)
-    print(text)
-    os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)
-    with open(args.out, "w") as fh:
-        fh.write(text + "\n")
+    write_table(lines, args.out)
 
 
 if __name__ == "__main__":

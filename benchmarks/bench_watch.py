@@ -26,6 +26,8 @@ from esail_jax.progress import StepBar
 from esail_jax.simulate import solve
 from esail_jax.watch import Watch, signals_caught
 
+from _table import write_table
+
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -70,11 +72,7 @@ def main():
     lines += ["", f"watched / plain (medians): {med['watched'] / med['plain']:.3f}",
               f"all runs (s): plain {', '.join(f'{w:.3f}' for w in walls['plain'])}; "
               f"watched {', '.join(f'{w:.3f}' for w in walls['watched'])}"]
-    text = "\n".join(lines)
-    print(text)
-    os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)
-    with open(args.out, "w") as fh:
-        fh.write(text + "\n")
+    write_table(lines, args.out)
 
 
 if __name__ == "__main__":

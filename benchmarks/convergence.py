@@ -10,11 +10,12 @@ difference from the finest discretisation. Writes ``results/convergence.txt``.
 """
 
 import argparse
-import os
 
 import numpy as np
 
 import esail_jax as es
+
+from _table import write_table
 
 
 def main():
@@ -42,11 +43,7 @@ def main():
     for n, c, w, t, steps, status in rows:
         lines.append(f"{n:>8} {c:>12.6f} {c - ref[1]:>10.2e} {w:>13.8f} {w - ref[2]:>10.2e} "
                      f"{t:>10.6f} {t - ref[3]:>10.2e} {steps:>8} {status}")
-    text = "\n".join(lines)
-    print(text)
-    os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
-    with open(args.out, "w") as fh:
-        fh.write(text + "\n")
+    write_table(lines, args.out)
 
 
 if __name__ == "__main__":

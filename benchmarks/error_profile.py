@@ -14,7 +14,6 @@ step that fails; written to ``results/error_profile.txt`` (or ``--out``).
 """
 
 import argparse
-import os
 
 import diffrax
 import equinox as eqx
@@ -27,6 +26,8 @@ from esail_jax.dynamics import project, vector_field
 from esail_jax.model import model_from_config
 from esail_jax.simulate import solve
 from esail_jax.system import assemble
+
+from _table import write_table
 
 
 def groups(structure):
@@ -111,9 +112,7 @@ def main():
         detail = ", ".join(f"{k} {v:.0%}" for k, v in sorted(fail[1].items(), key=lambda kv: -kv[1]) if v > 0.05) if fail else "-"
         lines.append(f"{t:7.0f} | {passing:8.3g} | {int(sol.stats['num_steps']):7d} | {detail}")
         print(lines[-1], flush=True)
-    os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)
-    with open(args.out, "w") as fh:
-        fh.write("\n".join(lines) + "\n")
+    write_table(lines, args.out)
 
 
 if __name__ == "__main__":

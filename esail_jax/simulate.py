@@ -81,7 +81,7 @@ class _Run:
         self.started = time.perf_counter()
 
     def started_integrating(self, t0, t1):
-        """The first step of the first chunk: record the compile time and say so (from the solve's callback)."""
+        """The first report of the first chunk: record the compile time and say so (from the solve's callback)."""
         self.compile_time = (self.compile_time or 0.0) + time.perf_counter() - t0
         hint = " (Ctrl-C stops and keeps the result)" if self.model.options.interruptible else ""
         log.info("esail: compiled in %.1f s; integrating t = %g .. %g s%s", self.compile_time, self.t_now, t1, hint)

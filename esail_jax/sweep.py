@@ -562,7 +562,7 @@ def _run_local(plan, chunk, devices, progress):
         pieces.append(_run_group(plan.structure, plan.options, plan.mode, _take(params, sl), _take(controls, sl), ts, group))
         if bar is not None:
             bar.update(len(group))
-        if plan.options.interruptible and stop_requested():
+        if stop_requested():  # only ever set while signals_caught is active
             pieces.append(_not_started(pieces[0], n - sl.stop))
             break
     if bar is not None:

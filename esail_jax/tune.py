@@ -327,11 +327,9 @@ def tune(
     losses, iterates = [], []
     with signals_caught(handle_signals):
         for i in range(steps + 1):
-            if stop_requested():
-                break
             values = [float(v) for v in problem.values(x).values()]
             x_new, state_new, loss = step_fn(problem, opt, x, state)
-            if stop_requested():  # the solve behind this loss stopped early
+            if stop_requested():  # the solve behind this loss stopped early (a stop set earlier ends it at once)
                 break
             iterates.append(values)
             losses.append(float(loss))
@@ -341,8 +339,8 @@ def tune(
             if callback is not None:
                 callback(i, losses[-1], dict(zip(keys, iterates[-1])))
         interrupted = (Watch.signal or "a signal") if Watch.stop.is_set() else None
-    if not iterates:  # stopped before the first loss: the start, not evaluated
-        iterates, losses = [[float(v) for v in problem.values(x).values()]], [math.nan]
+    if not iterates:  # stopped during the first solve: the start, not evaluated
+        iterates, losses = [values], [math.nan]
     tuned = dict(zip(keys, iterates[_best(losses)]))
     new_cfg = cfg.replace(**{k: _in_range(k, v) for k, v in tuned.items()})
     return TuneResult(
