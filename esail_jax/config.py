@@ -136,8 +136,10 @@ _MASS_MATRIX = ("consistent", "lumped")
 SOLVER_CLASSES: Mapping[str, str] = MappingProxyType({
     "tsit5": "Tsit5", "dopri5": "Dopri5", "dopri8": "Dopri8", "heun": "Heun",
     "bosh3": "Bosh3", "ralston": "Ralston", "midpoint": "Midpoint", "euler": "Euler",
+    "ros34pw2": "Ros34PW2", "ros34pw3": "Ros34PW3",
 })
-"""``solver.method`` -> the diffrax solver class name (``esail_jax.integrate.SOLVERS`` holds the classes)."""
+"""``solver.method`` -> the solver class name: diffrax's explicit Runge-Kutta methods, and the
+linearly implicit Rosenbrock-W methods of ``esail_jax.rosenbrock`` (``esail_jax.integrate.SOLVERS`` holds the classes)."""
 
 SECTION_DOCS: Mapping[str, str] = MappingProxyType(
     {
@@ -229,7 +231,7 @@ _SCHEMA: dict[str, dict[str, Key]] = {
         "state": _s("unstretched", "Start from unstretched tethers or the spinning static equilibrium.", ("unstretched", "equilibrium"), structural=True),
     },
     "solver": {
-        "method": _s("dopri8", "Runge-Kutta method (diffrax).", SOLVER_CLASSES, structural=True),
+        "method": _s("dopri8", "Time integration method: an explicit Runge-Kutta method of diffrax, or a linearly implicit Rosenbrock-W method (ros34pw2, ros34pw3) with the tethers' axial stiffness implicit.", SOLVER_CLASSES, structural=True),
         "adaptive": _b(True, "Adaptive step size (PID controller) or fixed steps of dt0.", structural=True),
         "rtol": _f(1e-8, "1", "Relative tolerance of the step-size controller.", lo=0.0, lo_open=True, hi=1.0, hi_open=True),
         "atol": _f(1e-8, "1", "Absolute tolerance of the step-size controller.", **_POS),
@@ -446,6 +448,19 @@ def _deploy_start(v):
         return (
             f"initial.state = {v['initial']['state']!r} with deployment.enabled = true: a deploying sail "
             "starts unstretched (initial.state must be 'unstretched')"
+        )
+    return None
+
+
+@_rule("deployment.enabled", "solver.method",
+       doc="A deploying sail is integrated by an explicit method (the Rosenbrock-W methods do not "
+           "model the reels yet).")
+def _deploy_method(v):
+    method = v["solver"]["method"]
+    if v["deployment"]["enabled"] and method.startswith("ros"):
+        return (
+            f"solver.method = {method!r} with deployment.enabled = true: the linearly implicit methods "
+            "do not model a deploying sail yet; use an explicit one (e.g. 'dopri8')"
         )
     return None
 

@@ -25,13 +25,13 @@ import jax.numpy as jnp
 import numpy as np
 from jax.experimental import io_callback
 
-from . import watch
+from . import rosenbrock, watch
 from .config import SOLVER_CLASSES
 from .dynamics import State, project, vector_field
 from .observables import observe
 
-SOLVERS = {name: getattr(diffrax, cls) for name, cls in SOLVER_CLASSES.items()}
-"""``solver.method`` -> diffrax solver class (the names are ``config.SOLVER_CLASSES``)."""
+SOLVERS = {name: getattr(rosenbrock if cls.startswith("Ros") else diffrax, cls) for name, cls in SOLVER_CLASSES.items()}
+"""``solver.method`` -> solver class: diffrax's, or :mod:`esail_jax.rosenbrock`'s (the names are ``config.SOLVER_CLASSES``)."""
 
 ADJOINTS = {
     "checkpoint": diffrax.RecursiveCheckpointAdjoint,
@@ -259,6 +259,7 @@ def integrate(
     after: Callable = project_step,
     norm=None,
     stop_on_nonfinite: bool = True,
+    linearisation: rosenbrock.Linearisation | None = None,
 ) -> Solution:
     """One ``diffeqsolve`` from ``t0`` to ``t1`` (s), saving ``observe_fn(t, y, args)`` at ``ts``.
 
@@ -273,6 +274,8 @@ def integrate(
         after: the after-step hook of :func:`stepper` (default: the constraint projection).
         norm: the controller's error norm (default: diffrax's RMS norm).
         stop_on_nonfinite: end the solve with ``RESULTS.event_occurred`` when the state goes non-finite.
+        linearisation: how a Rosenbrock-W method gets its ``W`` from ``(t, y, args)``
+            (default :data:`esail_jax.rosenbrock.TETHERS`, for a single System; unused by explicit methods).
 
     With ``options.progress`` or ``options.interruptible`` the solve reports
     to the host every :data:`WATCH_EVERY` accepted steps (:mod:`esail_jax.watch`),
@@ -288,9 +291,11 @@ def integrate(
     else:
         controller = diffrax.ConstantStepSize()
     saveat = diffrax.SaveAt(subs=[diffrax.SubSaveAt(ts=ts, fn=observe_fn), diffrax.SubSaveAt(t1=True)])
+    solver = stepper(options.method, after, options.watched)
+    implicit = linearisation is not None and issubclass(solver, rosenbrock.RosenbrockW)
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(field),
-        stepper(options.method, after, options.watched)(),
+        solver(linearisation=linearisation) if implicit else solver(),
         t0=t0,
         t1=t1,
         dt0=controls.dt0,

@@ -58,7 +58,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import config as config_mod
-from . import initial, precision
+from . import initial, precision, rosenbrock, stiffness
 from .config import STRUCTURAL_KEYS, Config, ConfigError
 from .dynamics import project, vector_field
 from .failures import FailureMonitor, settle
@@ -309,8 +309,22 @@ def freeze_or_project(t0, t1, y0, y1, y_error, args, solver_state):
     return (state1, dead1), (error, jnp.zeros_like(dead0)), solver_state
 
 
+def _shared_factor(t, y, args, shift):
+    """The Rosenbrock-W step matrix of every member of a ``"shared"`` block."""
+    return jax.vmap(stiffness.factor, in_axes=(None, 0, 0, None))(t, y[0], args[0], shift)
+
+
+def _shared_solve(factors, r, args):
+    """Every member's stage solve; ``t_dead`` has no rate (``u = r / shift``)."""
+    return jax.vmap(stiffness.solve)(factors, r[0], args[0]), r[1] / factors.shift[0]
+
+
+_SHARED_W = rosenbrock.Linearisation(_shared_factor, _shared_solve)
+
+
 def _observe_block(t, y, args):
-    return jax.vmap(observe, in_axes=(None, 0, 0))(t, y[0], args[0])
+    """Every member's observables of its dense-output state projected at ``t`` (as a single run's)."""
+    return jax.vmap(lambda state, system: observe(t, project(state, system, t), system))(y[0], args[0])
 
 
 def _block_shared(structure, options, params, controls, ts):
@@ -326,7 +340,7 @@ def _block_shared(structure, options, params, controls, ts):
         _shared_field, (state0, jnp.full((size,), jnp.inf)), (systems, _KILL_FLOOR * duration),
         0.0, duration, ts, _observe_block, options=options, controls=shared,
         jumps=jump_times(structure, params) if options.adaptive else None,
-        after=freeze_or_project, norm=_shared_norm, stop_on_nonfinite=False,
+        after=freeze_or_project, norm=_shared_norm, stop_on_nonfinite=False, linearisation=_SHARED_W,
     )
     obs = {k: jnp.moveaxis(v, 0, 1) for k, v in sol.observables.items()}
     t_dead = sol.final[1]

@@ -122,6 +122,7 @@ class System(eqx.Module):
     anchor_coeffs: jax.Array  # (4, m) NCF coefficients of the anchors
     l0_main: jax.Array  # (m, Ne) unstretched element lengths (m)
     l0_aux: jax.Array  # (m_aux, Na)
+    mass: jax.Array  # (n, n) the reduced mass matrix (kg); deployment: at t_ref
     mass_inv: jax.Array  # (n, n) inverse of the reduced mass matrix (1/kg); deployment: basis V
     mass_inv_hub: jax.Array  # (4, n) its rows for the hub points
     first_moments: jax.Array  # (n,) integral of each coordinate's shape function (kg)
@@ -452,6 +453,7 @@ def assemble(structure, params, segment=None):
         anchor_coeffs=coeffs,
         l0_main=l0_main,
         l0_aux=l0_aux,
+        mass=mass,
         mass_inv=mass_inv,
         mass_inv_hub=mass_inv_hub,
         first_moments=_first_moments(parts),

@@ -66,12 +66,15 @@ def axial_force(xa, xb, va, vb, l0, ea, damping, smooth_width=None):
     Damping (Kelvin-Voigt, ``damping`` in s) acts only while the element is taut.
     """
     eps = strain(xa, xb, l0)
-    eff = tension_only(eps, smooth_width)
+    taut = _taut(eps, smooth_width)
+    return ea * (tension_only(eps, smooth_width) + damping * taut * strain_rate(xa, xb, va, vb, l0))
+
+
+def _taut(eps, smooth_width):
+    """Slope of :func:`tension_only` in strain: 1 taut, 0 slack (a smooth step for the smooth ramp)."""
     if smooth_width is None:
-        taut = jnp.where(eps > 0.0, 1.0, 0.0)
-    else:
-        taut = 0.5 * (1.0 + eps / jnp.sqrt(eps**2 + smooth_width**2))
-    return ea * (eff + damping * taut * strain_rate(xa, xb, va, vb, l0))
+        return jnp.where(eps > 0.0, 1.0, 0.0)
+    return 0.5 * (1.0 + eps / jnp.sqrt(eps**2 + smooth_width**2))
 
 
 def internal_forces(xa, xb, va, vb, l0, ea, damping, smooth_width=None):
@@ -102,3 +105,20 @@ def tension(xa, xb, va, vb, l0, ea, damping, smooth_width=None):
     d = xb - xa
     return n * jnp.sqrt(_dot(d, d)) / l0
 
+
+def tangent_stiffness(xa, xb, va, vb, l0, ea, damping, shift, smooth_width=None):
+    """Symmetric tangent stiffness (3, 3, ...) N/m of the element's internal force, damping folded in.
+
+    ``K = max(N, 0) / l0 I + (1 + shift damping) EA taut / l0^3 d d^T`` for
+    ``d = xb - xa``: the geometric and material stiffness ``-dfb/dd`` plus
+    ``shift`` (1/s) times the damping matrix ``-dfb/d(vb - va)``. What is left
+    out (the damping force's dependence on positions, ~damping |dv| / |d|)
+    would make it unsymmetric; the linearly implicit step does not need it.
+    The element's 6 x 6 stiffness is ``[[K, -K], [-K, K]]``.
+    """
+    eps = strain(xa, xb, l0)
+    n = axial_force(xa, xb, va, vb, l0, ea, damping, smooth_width)
+    d = xb - xa
+    material = (1.0 + shift * damping) * ea * _taut(eps, smooth_width) / l0**3
+    eye = jnp.eye(3).reshape((3, 3) + (1,) * (d.ndim - 1))
+    return jnp.maximum(n, 0.0) / l0 * eye + material * d[:, None] * d[None, :]

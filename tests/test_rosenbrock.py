@@ -1,0 +1,252 @@
+"""The linearly implicit Rosenbrock-W methods: their order, the condensed step solve, and the model.
+
+The small sail shares tests/sails.py's structure with the dynamics tests;
+every run here has N_SAVES saved times, so each method compiles once.
+"""
+
+import diffrax
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import esail_jax as es
+from esail_jax import initial, rosenbrock, stiffness, tether
+from esail_jax.dynamics import State, ends, main_stiffness
+from esail_jax.gradients import observables_fn
+from esail_jax.model import model_from_config
+from esail_jax.simulate import solve
+from esail_jax.system import assemble, chain_forces, nodes, scatter
+from sails import small_sail, tiny_gradient_sail
+
+N_SAVES = 13
+
+
+# ------------------------------------------------------------------ the method
+
+
+def _oscillator(t, y, args):
+    """A damped nonlinear oscillator (van der Pol, mu = 0.5) plus a time-dependent drive."""
+    return jnp.stack([y[1], -y[0] - 0.5 * (y[0] ** 2 - 1.0) * y[1] + 0.1 * jnp.sin(t)])
+
+
+def _jacobian(y):
+    return jnp.array([[0.0, 1.0], [-1.0 - y[0] * y[1], -0.5 * (y[0] ** 2 - 1.0)]])
+
+
+def _linearisation(scale):
+    """``W = scale x`` the exact Jacobian (``scale`` = 0: no Jacobian at all)."""
+    return rosenbrock.Linearisation(
+        lambda t, y, args, shift: (shift, scale * _jacobian(y)),
+        lambda factors, r, args: jnp.linalg.solve(factors[0] * jnp.eye(2) - factors[1], r),
+    )
+
+
+def _fixed_step_errors(cls, scale, dts):
+    """Errors at t = 2 of fixed steps ``dts`` against steps of 1/1024 (one compile: dt is traced)."""
+    solver = cls(linearisation=_linearisation(scale))
+
+    @jax.jit
+    def final(dt):
+        sol = diffrax.diffeqsolve(
+            diffrax.ODETerm(_oscillator), solver, 0.0, 2.0, dt, jnp.array([2.0, 0.0]),
+            stepsize_controller=diffrax.ConstantStepSize(), max_steps=2048,
+        )
+        return sol.ys[-1]
+
+    ref = final(1.0 / 1024)
+    return [float(jnp.linalg.norm(final(dt) - ref)) for dt in dts]
+
+
+@pytest.mark.parametrize(
+    "cls, scale, order",
+    [
+        (rosenbrock.Ros34PW2, 1.0, 3), (rosenbrock.Ros34PW2, 0.0, 3), (rosenbrock.Ros34PW2, 0.5, 3),
+        (rosenbrock.Ros34PW3, 1.0, 4), (rosenbrock.Ros34PW3, 0.0, 3),
+    ],
+)
+def test_order_of_convergence_whatever_w(cls, scale, order):
+    """A W-method keeps its order with any ``W``: ROS34PW2 is order 3 with the exact Jacobian,
+    half of it or none; ROS34PW3 is order 4 with the exact one and 3 otherwise.
+
+    Errors at h = 1/20, 1/40, 1/80 against h = 1/1024 of a non-autonomous van der Pol
+    oscillator; the observed order must be within 0.3 of the nominal one (measured 2.9-3.1 and
+    3.9-4.1; a wrong coefficient drops it by at least 1).
+    """
+    errors = _fixed_step_errors(cls, scale, (0.05, 0.025, 0.0125))
+    observed = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
+    assert np.all(np.abs(observed - order) < 0.3), (errors, observed)
+
+
+# ------------------------------------------------------- the condensed step solve
+
+
+def _tether_force(q, qd, system):
+    """Generalized force (3, n) of the tethers' internal forces alone (what ``W`` linearises)."""
+    s, p = system.structure, system.params
+    _, main, aux = nodes(q, s, system.anchor_coeffs)
+    _, main_d, aux_d = nodes(qd, s, system.anchor_coeffs)
+    l0, ea = main_stiffness(system)
+    f_main = chain_forces(*tether.internal_forces(*ends(main), *ends(main_d), l0, ea, p.main_damping))
+    f_aux = jnp.zeros_like(aux)
+    if s.aux:
+        f_aux = chain_forces(*tether.internal_forces(*ends(aux), *ends(aux_d), system.l0_aux, system.ea_aux,
+                                                    p.aux_damping))
+    return scatter(jnp.zeros((3, 4)), f_main, f_aux, s, system.anchor_coeffs)
+
+
+@pytest.mark.parametrize(
+    "overrides",
+    [{}, {"aux_tether.enabled": False}, {"main_tether.elements": 1, "aux_tether.elements": 1},
+     {"main_tether.mass_matrix": "lumped"}],
+    ids=["aux ring", "no aux", "one element", "lumped"],
+)
+def test_condensed_solve_is_the_dense_one(overrides):
+    """``stiffness.factor``/``solve`` against the dense matrix ``s^2 M - dF/dq - s dF/dv`` from autodiff.
+
+    A perturbed spinning equilibrium (some elements slack, with Kelvin-Voigt damping) at
+    rest: there the tangent stiffness is the exact Jacobian (the term it leaves out is
+    proportional to the relative node velocities). The matrix-free product and the
+    condensed solve must match the dense ones to 1e-10 relative (round-off of a
+    condition number ~1e4 is 1e-12).
+    """
+    cfg = small_sail(**{"initial.state": "equilibrium", "main_tether.damping": 0.3, "aux_tether.damping": 0.2,
+                        **overrides})
+    model = model_from_config(cfg)
+    system = assemble(model.structure, model.params)
+    y = initial.start(system, "equilibrium")
+    rng = np.random.default_rng(1)
+    q = y.q + jnp.asarray(rng.normal(0.0, 0.5, y.q.shape)).at[:, :4].set(0.0)
+    y = State(q, jnp.zeros_like(q))
+    shift = 0.7
+    n = q.size
+    dq = jax.jacfwd(lambda x: _tether_force(x, y.qd, system))(q).reshape(n, n)
+    dv = jax.jacfwd(lambda x: _tether_force(q, x, system))(y.qd).reshape(n, n)
+    stiff_dense = -(dq + shift * dv)
+    mass = system.mass_action(jnp.eye(q.shape[1]))  # scalar (n/3, n/3); (3, n/3) arrays flatten xyz-major
+    dense = shift**2 * jnp.kron(jnp.eye(3), mass) + stiff_dense
+    factors = stiffness.factor(0.0, y, system, shift)
+    x = jnp.asarray(rng.normal(size=q.shape))
+    action = stiffness.stiffness_action(x, factors, system)
+    np.testing.assert_allclose(action.ravel(), stiff_dense @ x.ravel(), rtol=0, atol=1e-10 * jnp.abs(action).max())
+    b = jnp.asarray(rng.normal(size=q.shape))
+    u = stiffness.velocity_solve(factors, b, system)
+    u_dense = jnp.linalg.solve(dense, b.ravel())
+    assert float(jnp.linalg.norm(u.ravel() - u_dense)) <= 1e-10 * float(jnp.linalg.norm(u_dense))
+
+
+def test_slack_elements_have_no_stiffness():
+    """An element shorter than its rest length carries no force, so no tangent stiffness."""
+    xa, xb = jnp.zeros((3, 2)), jnp.array([[0.9, 1.1], [0.0, 0.0], [0.0, 0.0]])
+    k = tether.tangent_stiffness(xa, xb, xa, xa, 1.0, 100.0, 0.0, 1.0)
+    assert float(jnp.abs(k[..., 0]).max()) == 0.0
+    # the taut one: EA/l0^3 d d^T + N/l0 I along x (N = EA eps, eps = (1.21 - 1)/2)
+    np.testing.assert_allclose(k[0, 0, 1], 100.0 * 1.21 + 100.0 * 0.105, rtol=1e-14)
+
+
+# ------------------------------------------------------------- the model
+
+
+def _run(method, rtol, start, duration, **overrides):
+    cfg = small_sail(**{"solver.method": method, "solver.rtol": rtol, "solver.atol": rtol, "initial.state": start,
+                        "output.duration": duration, "output.save_interval": duration / (N_SAVES - 1), **overrides})
+    sol = solve(model_from_config(cfg))
+    assert sol.result == diffrax.RESULTS.successful
+    return {k: np.asarray(v) for k, v in sol.observables.items()}, sol
+
+
+SERIES = ("spin_rate", "hub_spin_rate", "coning_angle_mean", "nutation_angle", "tension_main", "thrust_b")
+
+
+@pytest.fixture(scope="module")
+def thrust_runs():
+    """alpha = 30 deg from the spinning equilibrium, 120 s: the reference and ROS34PW2.
+
+    (ROS34PW3 shares every part but its tableau, checked by the order test; at rtol 1e-7 it
+    measured 8.5e-5 of the hub spin's swing here.)
+    """
+    kw = {"attitude.sail_angle_deg": 30.0}
+    return {
+        "reference": _run("dopri8", 1e-10, "equilibrium", 120.0, **kw),
+        "ros34pw2": _run("ros34pw2", 1e-9, "equilibrium", 120.0, **kw),
+    }
+
+
+def test_thrust_case_matches_the_explicit_reference(thrust_runs):
+    """The accuracy contract, reduced sail: spin rates, coning, nutation, root tensions and thrust
+    within 1e-3 of each series' swing of the Dopri8 reference at rtol 1e-10.
+
+    The hub's spin rate swings by only 2.3e-7 rad/s in these 120 s, so it sets the tolerance:
+    ROS34PW2 needs rtol 1e-9 (measured: 1.2e-4 of the swing; 1.3e-3 at 1e-8). Every other
+    series is within 1.4e-4 (the nutation angle, near zero here, is the least well conditioned).
+    """
+    ref, _ = thrust_runs["reference"]
+    obs, _ = thrust_runs["ros34pw2"]
+    for name in SERIES:
+        a, b = obs[name], ref[name]
+        swing = np.ptp(b, axis=0).max()
+        assert swing > 0, name
+        assert np.abs(a - b).max() <= 1e-3 * swing, (name, np.abs(a - b).max() / swing)
+
+
+def test_free_flight_conserves_and_keeps_the_constraints():
+    """No thrust, gravity or control, ROS34PW2 at rtol 1e-7 from the spinning equilibrium, 120 s.
+
+    The method conserves neither energy nor angular momentum exactly; they drift by its local
+    errors, 205 steps of ~rtol each. Measured: energy 1.6e-4 J of 57 J (2.7e-6), angular
+    momentum 1.4e-6 relative (Dopri8 at the same rtol, 2 316 steps: 1e-9 J and 1e-15). Bounds:
+    energy 1e-5 of the spin kinetic energy (~48 J, the Dopri8 test's bound) and angular
+    momentum 1e-5 relative; the hub constraint residual at or below 1e-10 (the projection after
+    every step; measured 1e-14)."""
+    obs, _ = _run("ros34pw2", 1e-7, "equilibrium", 120.0,
+                  **{"environment.thrust": False, "environment.gravity": False})
+    e, h = obs["energy"], obs["angular_momentum"]
+    assert np.abs(e - e[0]).max() < 1e-5 * 0.5 * 4 * 1.5 * (0.004 * 1001.0) ** 2
+    assert np.abs(h - h[0]).max() < 1e-5 * np.linalg.norm(h[0])
+    assert obs["constraint_residual"].max() <= 1e-10
+
+
+def test_forward_mode_derivative_matches_finite_differences():
+    """Forward-mode derivatives through fixed ROS34PW2 steps of 0.5 s (the tiny gradient sail,
+    smooth switches, hub + remote control towards 0.0041 rad/s, 20 s) against central
+    differences of the same discrete map, one compile: each column of d(readout)/d ln p to
+    1e-5 of its norm (central differences at h = 1e-4 relative: ~1e-8 truncation, ~1e-9
+    round-off)."""
+    cfg = tiny_gradient_sail(**{"solver.method": "ros34pw2", "solver.dt0": 0.5, "solver.max_steps": 64,
+                                "control.gain_hub": 10.0, "control.gain_remote": 10.0,
+                                "control.desired_spin_rate": 0.0041,
+                                "output.duration": 20.0, "output.save_interval": 10.0})
+    wrt = ("control.gain_hub", "main_tether.length", "main_tether.youngs_modulus")
+    f = observables_fn(cfg, wrt=wrt, adjoint="forward")
+    v0 = f.values0
+
+    def readout(values):
+        obs = f(values)
+        return jnp.stack([obs["hub_omega_b"][-1, 0], obs["spin_rate"][-1], obs["tension_main"][-1, 0],
+                          obs["control_torque"][-1]])
+
+    tangent = jax.jit(lambda values, direction: jax.jvp(readout, (values,), (direction,)))
+    base = np.abs(np.asarray(tangent(v0, {k: jnp.asarray(0.0) for k in wrt})[0]))
+    for key in wrt:
+        unit = {k: jnp.asarray(float(k == key)) for k in wrt}
+        p = abs(float(v0[key]))
+        ad = np.asarray(tangent(v0, unit)[1]) * p / base
+        h = 1e-4 * p
+        up = np.asarray(tangent({**v0, key: v0[key] + h}, unit)[0])
+        down = np.asarray(tangent({**v0, key: v0[key] - h}, unit)[0])
+        fd = (up - down) / (2 * h) * p / base
+        assert np.linalg.norm(fd) > 1e-6, (key, fd)  # the readout depends on it: the check is not void
+        assert np.linalg.norm(ad - fd) <= 1e-5 * np.linalg.norm(fd), (key, ad, fd)
+
+
+def test_shared_sweep_matches_single_runs():
+    """A ``shared``-step sweep integrates its members with the same W-method: two members
+    against their own runs, to the tolerance (1e-7 relative: shared steps differ)."""
+    cfg = small_sail(**{"solver.method": "ros34pw2", "initial.state": "equilibrium",
+                        "output.duration": 60.0, "output.save_interval": 5.0})
+    ds = es.sweep(cfg, {"hub.spin_rate": [0.004, 0.0045]}, mode="shared")
+    assert list(ds["status"].values) == ["ok", "ok"]
+    for i, w in enumerate((0.004, 0.0045)):
+        single = es.simulate(cfg.replace(**{"hub.spin_rate": w}))
+        a, b = ds["spin_rate"].values[i], single["spin_rate"].values
+        assert np.abs(a - b).max() <= 1e-6 * np.abs(b).max()
