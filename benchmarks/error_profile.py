@@ -1,7 +1,7 @@
-"""Which state components limit the explicit step: the error test of one Dopri8 step, by group.
+"""Which state components limit the step: the error test of one step, by group.
 
-Integrates a case in chunks (Dopri8, the config's tolerances) and, at each
-chunk end, tries single Dopri8 steps of sizes ``--dt-min`` .. ``--dt-max``
+Integrates a case in chunks (``--method``, Dopri8 by default, at ``--rtol`` = atol,
+default the config's 1e-8) and, at each chunk end, tries single steps of sizes ``--dt-min`` .. ``--dt-max``
 from that state. For each it splits the controller's squared RMS error
 (``sum (err / (atol + rtol max(|y0|, |y1|)))^2 / size``) by component group:
 hub coordinates and rates, main-tether nodes along and across the tether,
@@ -11,6 +11,7 @@ step that fails; written to ``results/error_profile.txt`` (or ``--out``).
 
     python benchmarks/error_profile.py                         # paper case, alpha = 30 deg, nominal start
     python benchmarks/error_profile.py --start equilibrium --duration 600
+    python benchmarks/error_profile.py --start equilibrium --method ros34pw2 --rtol 1e-6
 """
 
 import argparse
@@ -23,6 +24,7 @@ import numpy as np
 
 import esail_jax as es
 from esail_jax.dynamics import project, vector_field
+from esail_jax.integrate import SOLVERS
 from esail_jax.model import model_from_config
 from esail_jax.simulate import solve
 from esail_jax.system import assemble
@@ -73,6 +75,8 @@ def main():
     p.add_argument("--chunk", type=float, default=60.0)
     p.add_argument("--alpha", type=float, default=30.0)
     p.add_argument("--start", default="unstretched", choices=("unstretched", "equilibrium"))
+    p.add_argument("--method", default="dopri8", choices=sorted(SOLVERS))
+    p.add_argument("--rtol", type=float, default=1e-8, help="rtol = atol")
     p.add_argument("--dt-min", type=float, default=0.005)
     p.add_argument("--dt-max", type=float, default=5.0)
     p.add_argument("--out", default="results/error_profile.txt")
@@ -80,11 +84,12 @@ def main():
 
     cfg = es.default_config().replace(**{"attitude.sail_angle_deg": args.alpha, "initial.state": args.start,
                                          "output.duration": args.chunk, "output.save_interval": args.chunk,
-                                         "output.progress": False})
+                                         "output.progress": False, "solver.method": args.method,
+                                         "solver.rtol": args.rtol, "solver.atol": args.rtol})
     model = model_from_config(cfg)
     system = assemble(model.structure, model.params)
     rtol, atol = float(model.controls.rtol), float(model.controls.atol)
-    term, solver = diffrax.ODETerm(vector_field), diffrax.Dopri8()
+    term, solver = diffrax.ODETerm(vector_field), SOLVERS[args.method]()
 
     @jax.jit
     def trial(t, y, dt):
@@ -93,7 +98,7 @@ def main():
         return project(y1, system, t + dt), err
 
     dts = np.geomspace(args.dt_min, args.dt_max, 25)
-    lines = [f"error profile: paper case, alpha = {args.alpha:g} deg, {args.start} start, rtol {rtol:g}, atol {atol:g}",
+    lines = [f"error profile: {args.method}, paper case, alpha = {args.alpha:g} deg, {args.start} start, rtol {rtol:g}, atol {atol:g}",
              "t (s) | largest passing dt (s) | steps taken in the chunk | error shares at the first failing dt (> 5 %)"]
     y, t = None, 0.0
     while t < args.duration - 1e-9:
