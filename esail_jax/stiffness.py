@@ -17,9 +17,11 @@ The system is never formed densely (480 x 480 for the paper's sail, 8 ms
 per Cholesky here). Each tether is a chain whose interior nodes couple only
 to its neighbours and to the chain's two ends: the hub (through the anchor
 coefficients) and a remote unit for a main tether, two remote units for an
-auxiliary one. The interiors are factored chain by chain (batched), and
-condensed onto the interface of the hub points and the remote units
-(3 (4 + m) unknowns), which is factored densely (Schur complement).
+auxiliary one. The interiors are eliminated as block-tridiagonal matrices
+(3 x 3 blocks, a ``lax.scan`` over the nodes for all chains at once: ~5x
+cheaper than XLA:CPU's batched Cholesky), and condensed onto the interface
+of the hub points and the remote units (3 (4 + m) unknowns), which is
+factored densely (Schur complement).
 """
 
 import equinox as eqx
@@ -32,16 +34,20 @@ from .system import chain_forces, nodes, scatter
 
 
 class ChainSolve(eqx.Module):
-    """One kind of tether chain condensed onto its two end nodes.
+    """One kind of tether chain condensed onto its two end nodes (node-major arrays).
 
-    ``chol`` (t, 3(e-1), 3(e-1)) lower Cholesky factors of the interiors,
-    ``coupling`` (t, 3(e-1), 6) interior-to-ends blocks, ``fill``
-    (t, 3(e-1), 6) = interior^-1 coupling, ``ends`` (t, 2, 4 + m) the weights of the
-    interface points (hub points, then remote units) at the chain's two end nodes.
+    ``pivots`` (e-1, t, 3, 3) the inverted pivot blocks of the block-tridiagonal
+    elimination of the interiors, ``off`` (e-2, t, 3, 3) their couplings,
+    ``first``/``last`` (t, 3, 3) the couplings of the first and last interior node to
+    the chain's ends, ``fill`` (e-1, t, 3, 6) = interior^-1 coupling, ``ends``
+    (t, 2, 4 + m) the weights of the interface points (hub points, then remote
+    units) at the chain's two end nodes.
     """
 
-    chol: jax.Array
-    coupling: jax.Array
+    pivots: jax.Array
+    off: jax.Array
+    first: jax.Array
+    last: jax.Array
     fill: jax.Array
     ends: jax.Array
 
@@ -57,62 +63,110 @@ class Factors(eqx.Module):
     shift: jax.Array  # () s = 1 / (h gamma), 1/s
 
 
-_PAIR = jnp.array([[1.0, -1.0], [-1.0, 1.0]])
-
-
-def _chain_matrix(stiff, mass_e, tip_mass, shift):
-    """Dense step matrix (t, e+1, 3, e+1, 3) of chains: ``s^2 M + s C + K`` on their nodes.
+def _chain_blocks(stiff, mass_e, tip_mass, shift):
+    """Block-tridiagonal step matrix ``s^2 M + s C + K`` of chains, node-major.
 
     ``stiff`` (3, 3, t, e) element stiffness, ``mass_e`` (t, e, 2, 2) scalar
     element mass matrices (kg), ``tip_mass`` (t,) point mass on the last node.
+    Returns the diagonal blocks (e+1, t, 3, 3) and the blocks (e, t, 3, 3)
+    coupling node j (rows) to node j+1 (columns).
     """
-    t, e = stiff.shape[2], stiff.shape[3]
-    eye = jnp.eye(3)
-    block = (jnp.einsum("pq,xyte->tepxqy", _PAIR, stiff)
-             + shift**2 * jnp.einsum("tepq,xy->tepxqy", mass_e, eye))
-    incidence = jax.nn.one_hot(jnp.arange(e)[:, None] + jnp.arange(2)[None, :], e + 1)  # (e, 2, e+1)
-    out = jnp.einsum("epa,tepxqy,eqb->taxby", incidence, block, incidence)
-    return out.at[:, -1, :, -1, :].add(shift**2 * tip_mass[:, None, None] * eye)
+    k = jnp.moveaxis(stiff, (2, 3), (1, 0))  # (e, t, 3, 3)
+    m = jnp.moveaxis(mass_e, 1, 0)[..., None, None] * jnp.eye(3)  # (e, t, 2, 2, 3, 3)
+    pad = jnp.zeros_like(k[:1])
+    diag = (jnp.concatenate([k + shift**2 * m[:, :, 0, 0], pad]) + jnp.concatenate([pad, k + shift**2 * m[:, :, 1, 1]]))
+    diag = diag.at[-1].add(shift**2 * tip_mass[:, None, None] * jnp.eye(3))
+    return diag, shift**2 * m[:, :, 0, 1] - k
 
 
-def _condense(matrix, end_map):
-    """Factor a chain's interior and condense it onto its end nodes.
+def _mm(a, b):
+    """Batched 3 x 3 (or 3 x k) products, as broadcast sums (they fuse on XLA:CPU)."""
+    return jnp.sum(a[..., :, :, None] * b[..., None, :, :], axis=-2)
 
-    ``matrix`` (t, e+1, 3, e+1, 3); ``end_map`` (t, 2, g) the interface
-    unknowns' (g points) weights at the chain's first and last node.
+
+def _inv3(a):
+    """Inverse (..., 3, 3) by cofactors."""
+    c = [[a[..., (i + 1) % 3, (j + 1) % 3] * a[..., (i + 2) % 3, (j + 2) % 3]
+          - a[..., (i + 1) % 3, (j + 2) % 3] * a[..., (i + 2) % 3, (j + 1) % 3] for j in range(3)] for i in range(3)]
+    det = a[..., 0, 0] * c[0][0] + a[..., 0, 1] * c[0][1] + a[..., 0, 2] * c[0][2]
+    adj = jnp.stack([jnp.stack([c[j][i] for j in range(3)], -1) for i in range(3)], -2)
+    return adj / det[..., None, None]
+
+
+def _eliminate(diag, off):
+    """Inverted pivots (n, t, 3, 3) of the block LDL^T of a block-tridiagonal SPD matrix."""
+    def pivot(prev, blocks):
+        d, o = blocks
+        inv = _inv3(d - _mm(jnp.swapaxes(o, -1, -2), _mm(prev, o)))
+        return inv, inv
+
+    first = _inv3(diag[0])
+    _, rest = jax.lax.scan(pivot, first, (diag[1:], off))
+    return jnp.concatenate([first[None], rest])
+
+
+def _tridiagonal_solve(pivots, off, b):
+    """``x`` with ``A x = b`` for the eliminated matrix; ``b`` (n, t, 3, k)."""
+    def forward(prev, xs):
+        inv, o, bj = xs
+        y = bj - _mm(jnp.swapaxes(o, -1, -2), _mm(inv, prev))
+        return y, y
+
+    _, ys = jax.lax.scan(forward, b[0], (pivots[:-1], off, b[1:]))
+    y = jnp.concatenate([b[:1], ys])
+    last = _mm(pivots[-1], y[-1])
+
+    def backward(nxt, xs):
+        inv, o, yj = xs
+        x = _mm(inv, yj - _mm(o, nxt))
+        return x, x
+
+    _, xs = jax.lax.scan(backward, last, (pivots[:-1], off, y[:-1]), reverse=True)
+    return jnp.concatenate([xs, last[None]])
+
+
+def _condense(diag, off, end_map):
+    """Eliminate a chain's interior and condense it onto its end nodes.
+
+    ``diag`` (e+1, t, 3, 3), ``off`` (e, t, 3, 3) from :func:`_chain_blocks`;
+    ``end_map`` (t, 2, g) the interface points' weights at the chain's ends.
     Returns the :class:`ChainSolve` and the condensed end matrix (t, 2, 3, 2, 3).
     """
-    t, n1 = matrix.shape[0], matrix.shape[1]
-    inner = n1 - 2
-    at_ends = jnp.array([0, n1 - 1])
-    end_block = matrix[:, at_ends][:, :, :, at_ends]  # (t, 2, 3, 2, 3)
+    inner = diag.shape[0] - 2
+    t = diag.shape[1]
+    zero = jnp.zeros((t, 3, 3))
     if inner == 0:
-        empty = jnp.zeros((t, 0, 6))
-        return ChainSolve(jnp.zeros((t, 0, 0)), empty, empty, end_map), end_block
-    interior = matrix[:, 1:-1, :, 1:-1, :].reshape(t, 3 * inner, 3 * inner)
-    coupling = matrix[:, 1:-1, :, at_ends].reshape(t, 3 * inner, 6)
-    chol = jnp.linalg.cholesky(interior)
-    fill = jax.scipy.linalg.cho_solve((chol, True), coupling)
-    condensed = end_block - jnp.einsum("tia,tib->tab", coupling, fill).reshape(t, 2, 3, 2, 3)
-    return ChainSolve(chol, coupling, fill, end_map), condensed
+        end_block = jnp.stack([jnp.stack([diag[0], off[0]], 1), jnp.stack([jnp.swapaxes(off[0], -1, -2), diag[1]], 1)], 1)
+        empty = jnp.zeros((0, t, 3, 6))
+        return ChainSolve(jnp.zeros((0, t, 3, 3)), jnp.zeros((0, t, 3, 3)), zero, zero, empty, end_map), \
+            jnp.swapaxes(end_block, 2, 3)
+    first, last = off[0], off[-1]
+    pivots = _eliminate(diag[1:-1], off[1:-1])
+    coupling = jnp.zeros((inner, t, 3, 6))
+    coupling = coupling.at[0, :, :, :3].set(jnp.swapaxes(first, -1, -2)).at[-1, :, :, 3:].set(last)
+    fill = _tridiagonal_solve(pivots, off[1:-1], coupling)
+    pull_a, pull_b = _mm(first, fill[0]), _mm(jnp.swapaxes(last, -1, -2), fill[-1])  # (t, 3, 6)
+    condensed = jnp.stack([jnp.stack([diag[0], zero], 1), jnp.stack([zero, diag[-1]], 1)], 1)  # (t, 2, 2, 3, 3)
+    condensed = jnp.swapaxes(condensed, 2, 3) - jnp.stack([pull_a, pull_b], 1).reshape(t, 2, 3, 2, 3)
+    return ChainSolve(pivots, off[1:-1], first, last, fill, end_map), condensed
 
 
 def _interface_rhs(chain, inner_rhs):
-    """Interior solves ``y`` (t, 3(e-1)) and their pull on the interface (g, 3)."""
-    if chain.chol.shape[1] == 0:
-        return inner_rhs, 0.0
-    y = jax.scipy.linalg.cho_solve((chain.chol, True), inner_rhs[..., None])[..., 0]
-    pull = jnp.einsum("tia,ti->ta", chain.coupling, y).reshape(-1, 2, 3)
+    """Interior solves ``y`` (e-1, t, 3) of ``inner_rhs`` (t, e-1, 3) and their pull on the interface (g, 3)."""
+    if chain.pivots.shape[0] == 0:
+        return jnp.moveaxis(inner_rhs, 1, 0), 0.0
+    y = _tridiagonal_solve(chain.pivots, chain.off, jnp.moveaxis(inner_rhs, 1, 0)[..., None])[..., 0]
+    pull = jnp.stack([jnp.sum(chain.first * y[0][:, None, :], -1),
+                      jnp.sum(jnp.swapaxes(chain.last, -1, -2) * y[-1][:, None, :], -1)], 1)  # (t, 2, 3)
     return y, jnp.einsum("tag,tax->gx", chain.ends, pull)
 
 
 def _back(chain, y, interface_u):
     """Interior unknowns (t, e-1, 3) from the interface solution (g, 3)."""
-    t = y.shape[0]
-    if chain.chol.shape[1] == 0:
-        return y.reshape(t, 0, 3)
-    at_ends = jnp.einsum("tag,gx->tax", chain.ends, interface_u).reshape(t, 6)
-    return (y - jnp.einsum("tia,ta->ti", chain.fill, at_ends)).reshape(t, -1, 3)
+    if chain.pivots.shape[0] == 0:
+        return jnp.moveaxis(y, 0, 1)
+    at_ends = jnp.einsum("tag,gx->tax", chain.ends, interface_u).reshape(-1, 6)  # (t, 6)
+    return jnp.moveaxis(y - jnp.sum(chain.fill * at_ends[None, :, None, :], -1), 0, 1)
 
 
 def _element_stiffness(chain, chain_d, l0, ea, damping, shift, smooth_width):
@@ -136,7 +190,7 @@ def factor(t, y, system, shift):
     g = 4 + m
     main_ends = jnp.zeros((m, 2, g)).at[:, 0, :4].set(system.anchor_coeffs.T)
     main_ends = main_ends.at[jnp.arange(m), 1, 4 + jnp.arange(m)].set(1.0)
-    main_solve, condensed = _condense(_chain_matrix(stiff_main, mass_main, system.ru_mass, shift), main_ends)
+    main_solve, condensed = _condense(*_chain_blocks(stiff_main, mass_main, system.ru_mass, shift), main_ends)
     interface = jnp.einsum("iag,iaxby,ibh->gxhy", main_ends, condensed, main_ends)
     mass_hub = hub.mass_matrix(p.hub_mass, p.hub_radius, p.hub_height, system.d)
     interface = interface.at[:4, :, :4, :].add(shift**2 * jnp.einsum("pr,xy->pxry", mass_hub, jnp.eye(3)))
@@ -147,7 +201,7 @@ def factor(t, y, system, shift):
         ring = 4 + jnp.arange(m)
         aux_ends = jnp.zeros((m, 2, g)).at[jnp.arange(m), 0, ring].set(1.0)
         aux_ends = aux_ends.at[jnp.arange(m), 1, jnp.roll(ring, -1)].add(1.0)
-        aux_solve, condensed = _condense(_chain_matrix(stiff_aux, mass_aux, jnp.zeros(m), shift), aux_ends)
+        aux_solve, condensed = _condense(*_chain_blocks(stiff_aux, mass_aux, jnp.zeros(m), shift), aux_ends)
         interface = interface + jnp.einsum("iag,iaxby,ibh->gxhy", aux_ends, condensed, aux_ends)
     interface = jnp.linalg.cholesky(interface.reshape(3 * g, 3 * g))
     return Factors(main_solve, aux_solve, interface, stiff_main, stiff_aux, jnp.asarray(shift))
@@ -173,11 +227,11 @@ def velocity_solve(factors, b, system):
     s = system.structure
     m, ne, na = s.count, s.main_elements, s.aux_elements
     free = b[:, 4 : 4 + m * ne].reshape(3, m, ne)
-    inner_main = jnp.moveaxis(free[:, :, :-1], 0, -1).reshape(m, -1)
+    inner_main = jnp.moveaxis(free[:, :, :-1], 0, -1)  # (m, Ne-1, 3)
     y_main, pull = _interface_rhs(factors.main, inner_main)
     rhs = jnp.concatenate([b[:, :4], free[:, :, -1]], axis=1).T - pull  # (4 + m, 3)
     if s.aux:
-        inner_aux = jnp.moveaxis(b[:, 4 + m * ne :].reshape(3, m, na - 1), 0, -1).reshape(m, -1)
+        inner_aux = jnp.moveaxis(b[:, 4 + m * ne :].reshape(3, m, na - 1), 0, -1)  # (m, Na-1, 3)
         y_aux, pull = _interface_rhs(factors.aux, inner_aux)
         rhs = rhs - pull
     u_if = jax.scipy.linalg.cho_solve((factors.interface, True), rhs.reshape(-1)).reshape(-1, 3)
