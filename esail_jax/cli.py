@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import warnings
 from pathlib import Path
 
 from esail_jax.config import Config, ConfigError, load_config
@@ -28,6 +29,11 @@ def _error(message: str) -> None:
 
 def _warn(message: str) -> None:
     print(f"warning: {message}", file=sys.stderr)
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """The library's warnings (e.g. a derivative through slack transitions) as the CLI's one-line warnings."""
+    _warn(str(message))
 
 
 # --------------------------------------------------------------------------
@@ -282,6 +288,7 @@ def _cmd_sensitivity(args: argparse.Namespace) -> int:
             body = next(iter(rows.values())) if len(rows) == 1 else rows
         else:
             body = sens.to_dict()
+        body["slack_crossings"] = {"count": sens.slack_crossings, "first_time": sens.first_slack_crossing}
         print(json.dumps(body))
         return EXIT_OK
     for i, name in enumerate(sens.of):
@@ -462,7 +469,9 @@ def main(argv: list[str] | None = None) -> int:
         _error("a command is required (run, sweep, sensitivity, tune, plot, check, resume)")
         return EXIT_USAGE
     try:
-        return args.func(args)
+        with warnings.catch_warnings():
+            warnings.showwarning = _show_warning
+            return args.func(args)
     except (ConfigError, UsageError) as err:
         _error(str(err))
         return EXIT_USAGE

@@ -34,14 +34,20 @@ def _unit(v, axis=0):
     return jnp.where(n2 > 0, v / jnp.sqrt(safe), 0.0 * v)
 
 
-def spin_normal(ru, sun_dir):
-    """Spin-plane normal ``n`` (3,): normalised ``sum b_i x b_(i+1)``, oriented away from the Sun.
+def spin_normal(ru, x_b):
+    """Spin-plane normal ``n`` (3,): the spin sense of the sail, ``+Xb`` in the nominal state.
 
-    ``ru`` (3, m) remote-unit positions relative to the hub CM.
+    ``ru`` (3, m) remote-unit positions relative to the hub CM, numbered
+    counter-clockwise about ``Xb`` at the anchors; ``x_b`` (3,) the hub axis.
+    ``n`` is the normalised ``sum b_i x b_(i+1)``, taken in that numbering
+    order and never flipped, so the sail's spin rate, the hub's and both
+    actuators share one sense at every sail angle in [-180, 180] deg.
+    Fewer than three remote units span no plane: then ``n = Xb``.
     """
+    if ru.shape[1] < 3:
+        return x_b
     s = jnp.sum(jnp.cross(ru, jnp.roll(ru, -1, axis=1), axis=0), axis=1)
-    n = _unit(s)
-    return jnp.where(n @ sun_dir < 0, -n, n)
+    return _unit(s)
 
 
 def sail_spin_rate(b, bd, masses, n):
@@ -163,8 +169,7 @@ def evaluate(t, state, system):
         frame = hub.frame(ph, system.d)
         omega = hub.angular_velocity(ph, phd, system.d)
         ru, ru_d = main[:, :, -1] - ph[:, :1], main_d[:, :, -1] - phd[:, :1]
-        sun_dir = _unit(ref_pos + ph[:, 0])
-        n = spin_normal(ru, sun_dir)
+        n = spin_normal(ru, frame[:, 0])
         w_t = sail_spin_rate(ru, ru_d, system.ru_mass, n)
 
     with jax.named_scope("tether_forces"):
@@ -247,6 +252,22 @@ def evaluate(t, state, system):
         thrust_nodes=thrust_nodes, anchor_force=anchor_force, spin_normal=n, sail_spin_rate=w_t,
         control_torque=tau_c, control_force=f_ru, multipliers=lam,
     )
+
+
+def taut(t, state, system):
+    """Which elements are stretched (strain > 0): bool (m Ne + m_aux Na,), main then aux.
+
+    The hard tension switch ``max(eps, 0)`` has its kink where this changes;
+    reeled elements count as slack.
+    """
+    system = system.at(t)
+    s = system.structure
+    _, main, aux = nodes(state.q, s, system.anchor_coeffs, system.active)
+    l0_main, _ = main_stiffness(system)
+    out = (tether.strain(*ends(main), l0_main) > 0.0) & (system.l0_main > 0)
+    if not s.aux:
+        return out.ravel()
+    return jnp.concatenate([out.ravel(), (tether.strain(*ends(aux), system.l0_aux) > 0.0).ravel()])
 
 
 def vector_field(t, state, system):

@@ -53,6 +53,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import warnings
 from collections.abc import Mapping, Sequence
 
 import equinox as eqx
@@ -73,6 +74,7 @@ __all__ = [
     "CONFIG_KEYS",
     "ObservablesFn",
     "Sensitivity",
+    "SlackCrossingWarning",
     "observables_fn",
     "parse_observable",
     "select",
@@ -171,7 +173,11 @@ class ObservablesFn(eqx.Module):
         return eqx.tree_at(lambda q: [getattr(q, f) for f in fields], self.params, [updates[f] for f in fields])
 
     def solve(self, values: Mapping[str, jax.Array]) -> Solution:
-        """The full :func:`esail_jax.simulate.solve` :class:`~esail_jax.integrate.Solution` for ``values``."""
+        """The full :func:`esail_jax.simulate.solve` :class:`~esail_jax.integrate.Solution` for ``values``.
+
+        Its ``crossings`` and ``first_crossing`` count the elements' slack/taut
+        transitions (:func:`slack_message` says what they mean for a derivative).
+        """
         model = eqx.tree_at(lambda m: m.params, self.model, self.params_for(values))
         return solve(model)
 
@@ -247,7 +253,7 @@ def observables_fn(
         raise TypeError(f"model must be a Config or a Structure, got {type(model).__name__}")
     if duration is not None:
         controls = eqx.tree_at(lambda c: c.duration, controls, jnp.asarray(duration, jnp.float64))
-    options = dataclasses.replace(options, adjoint=adjoint, progress=False)
+    options = dataclasses.replace(options, adjoint=adjoint, progress=False, count_slack=True)
     if max_steps is not None:
         options = dataclasses.replace(options, max_steps=int(max_steps))
     base = {}
@@ -312,6 +318,36 @@ def select(obs: Mapping[str, jax.Array], name: str, index: int | None) -> jax.Ar
 # Sensitivity
 
 
+class SlackCrossingWarning(UserWarning):
+    """A derivative was taken through a run in which tether elements went slack or taut."""
+
+
+def slack_message(crossings: int, first: float, smooth_tension: bool = False) -> str | None:
+    """What a user should know about a derivative through ``crossings`` slack/taut transitions, or None.
+
+    With the hard tension switch ``max(eps, 0)`` the vector field has a kink
+    where an element goes slack or taut: the derivative of the discrete
+    solution exists between transitions but misses the jump of the
+    sensitivities at each one, and can be off by tens of per cent
+    (docs/gradients.md). The smooth ramp has no kink: no message.
+    """
+    if crossings <= 0 or smooth_tension:
+        return None
+    return (
+        f"the differentiated run crosses {crossings} slack/taut transitions of tether elements "
+        f"(the first by t = {first:.6g} s); derivatives through the hard tension switch miss the jump at "
+        "each one and may be far off. Start from initial.state = \"equilibrium\", set "
+        "solver.tension_model = \"smooth\", or end the horizon before the first transition"
+    )
+
+
+def warn_slack(structure: Structure, crossings, first, stacklevel: int = 3) -> None:
+    """Issue a :class:`SlackCrossingWarning` when :func:`slack_message` has something to say."""
+    message = slack_message(int(crossings), float(first), structure.smooth_tension)
+    if message is not None:
+        warnings.warn(message, SlackCrossingWarning, stacklevel=stacklevel)
+
+
 @dataclasses.dataclass(frozen=True)
 class Sensitivity:
     """Jacobian of observables at times with respect to parameters.
@@ -319,7 +355,11 @@ class Sensitivity:
     ``jacobian[i, j, k] = d of[i](at[j]) / d wrt[k]`` (units of the
     observable per unit of the parameter as the config states it, e.g. per
     degree for ``attitude.sail_angle_deg``); ``value[i, j]`` the observable,
-    ``params[k]`` the parameter's value.
+    ``params[k]`` the parameter's value. ``slack_crossings``: how many times
+    an element went slack or taut between accepted steps of the run;
+    ``first_slack_crossing`` (s): the end of the first step where one did
+    (``None`` if none). A non-zero count with the hard tension switch makes
+    the derivatives unreliable (:func:`slack_message`).
     """
 
     of: tuple[str, ...]
@@ -328,6 +368,8 @@ class Sensitivity:
     jacobian: np.ndarray
     value: np.ndarray
     params: np.ndarray
+    slack_crossings: int = 0
+    first_slack_crossing: float | None = None
 
     def normalized(self) -> np.ndarray:
         """``d ln obs / d ln p = (p / obs) d obs / d p`` (NaN where obs is 0)."""
@@ -360,24 +402,26 @@ def _checked_times(at) -> tuple[float, ...]:
 
 
 def _readout_fn(f: ObservablesFn, selected, index):
+    """``values -> (readout, (readout, crossings))``: the selected observables (n_of, n_at) twice, for ``has_aux``."""
+
     def readout(values):
-        obs = f(values)
-        rows = [select(obs, name, comp)[index] for name, comp in selected]
-        return jnp.stack(rows)  # (n_of, n_at)
+        sol = f.solve(values)
+        rows = jnp.stack([select(sol.observables, name, comp)[index] for name, comp in selected])
+        return rows, (rows, (sol.crossings, sol.first_crossing))
 
     return readout
 
 
 @eqx.filter_jit
 def _jac_reverse(f, selected, index, values):
-    readout = _readout_fn(f, selected, index)
-    return readout(values), jax.jacrev(readout)(values)
+    jac, (value, crossings) = jax.jacrev(_readout_fn(f, selected, index), has_aux=True)(values)
+    return value, crossings, jac
 
 
 @eqx.filter_jit
 def _jac_forward(f, selected, index, values):
-    readout = _readout_fn(f, selected, index)
-    return readout(values), jax.jacfwd(readout)(values)
+    jac, (value, crossings) = jax.jacfwd(_readout_fn(f, selected, index), has_aux=True)(values)
+    return value, crossings, jac
 
 
 def sensitivity(
@@ -402,7 +446,9 @@ def sensitivity(
             observable and time) or ``"forward"`` (one tangent per parameter).
 
     Returns:
-        A :class:`Sensitivity`.
+        A :class:`Sensitivity`. When the run crosses slack/taut transitions
+        with the hard tension switch, a :class:`SlackCrossingWarning` says so
+        (its count and first time are in the result).
 
     Raises:
         ConfigError: bad names, times or mode (before any compilation).
@@ -428,9 +474,11 @@ def sensitivity(
     )
     values = f.values0
     run = _jac_reverse if mode == "reverse" else _jac_forward
-    value, jac = run(f, selected, index, values)
+    value, (count, first), jac = run(f, selected, index, values)
     jacobian = np.stack([np.asarray(jac[n]) for n in names], axis=-1)
+    warn_slack(f.structure, count, first)
     return Sensitivity(
         of=tuple(of), at=times, wrt=names, jacobian=jacobian, value=np.asarray(value),
         params=np.asarray([float(values[n]) for n in names]),
+        slack_crossings=int(count), first_slack_crossing=float(first) if int(count) > 0 else None,
     )

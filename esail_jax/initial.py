@@ -6,6 +6,7 @@ sail angle ``a`` about ``Zs``), ``Yb = Zs x Xb``, ``Zb = Zs``. Main tether
 ``Zb``. Everything rotates rigidly with ``w = Omega0 + w_spin Xb``.
 """
 
+import jax
 import jax.numpy as jnp
 import optimistix as optx
 
@@ -137,21 +138,39 @@ def equilibrium(system, *, rtol=1e-10, atol=1e-10, max_steps=100):
         inner = aux[:, :, 1:-1] + out * bow[None, None, :]
         q0 = q0.at[:, 4 + s.count * s.main_elements :].set(inner.reshape(3, -1))
 
-    free0 = q0[:, 4:]
-    hub_pts = q0[:, :4]
-    def residual(free, _):
+    def residual(free, args):
         # hub CM at the origin on the spin axis: the spin-plane projection of
         # every coordinate (u, v included) gives the centripetal geometry
+        system, hub_pts, x_b, w, force_scale = args
         q = jnp.concatenate([hub_pts, free], axis=1)
         perp = q - x_b[:, None] * (x_b @ q)[None, :]
         centrifugal = w**2 * system.mass_action(perp)
         r = _tether_forces(q, system) + centrifugal
         return r[:, 4:] / force_scale
 
-    solver = optx.LevenbergMarquardt(rtol=rtol, atol=atol)
-    sol = optx.root_find(residual, solver, free0, max_steps=max_steps, throw=False)
-    q = jnp.concatenate([hub_pts, sol.value], axis=1)
+    args = (system, q0[:, :4], x_b, w, force_scale)
+    free = _root(residual, jax.lax.stop_gradient(q0[:, 4:]), args, rtol, atol, max_steps)
+    q = jnp.concatenate([q0[:, :4], free], axis=1)
     return State(q, rigid_velocity(q, initial_omega(system)))
+
+
+def _root(residual, x0, args, rtol, atol, max_steps):
+    """Root ``x`` (3, k) of ``residual(x, args)``, differentiable in ``args`` by the implicit function theorem.
+
+    Levenberg-Marquardt finds the root with ``args`` held constant, then one
+    Newton step with the dense Jacobian ``J`` (LU) gives the derivative
+    ``dx = -J^-1 dr/dargs`` exactly at the root. Differentiating through
+    optimistix's least-squares adjoint instead solves with ``J^T J``, whose
+    condition number squares ``J``'s (~6e7 for a spinning sail: the
+    rotation of the tethers about the spin axis against the hub is soft)
+    and put 2 % errors into ``d(state)/d(tether length)``.
+    """
+    frozen = jax.lax.stop_gradient(args)
+    solver = optx.LevenbergMarquardt(rtol=rtol, atol=atol)
+    root = optx.root_find(residual, solver, x0, frozen, max_steps=max_steps, throw=False).value
+    jac = jax.jacfwd(residual)(root, frozen).reshape(root.size, root.size)
+    step = jnp.linalg.solve(jac, residual(root, args).ravel())
+    return root - step.reshape(root.shape)
 
 
 def _unit_cols(v):

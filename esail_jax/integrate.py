@@ -27,7 +27,7 @@ from jax.experimental import io_callback
 
 from . import rosenbrock, watch
 from .config import SOLVER_CLASSES
-from .dynamics import State, project, vector_field
+from .dynamics import State, project, taut, vector_field
 from .observables import observe
 
 SOLVERS = {name: getattr(rosenbrock if cls.startswith("Ros") else diffrax, cls) for name, cls in SOLVER_CLASSES.items()}
@@ -52,6 +52,7 @@ class SolverOptions:
     progress: bool = False  # report to watch.Watch.on_step every WATCH_EVERY accepted steps
     adjoint: str = "checkpoint"  # a key of ADJOINTS
     interruptible: bool = False  # end the solve at the next report after a stop request
+    count_slack: bool = False  # count the elements' slack/taut transitions (Solution.crossings)
 
     @property
     def watched(self) -> bool:
@@ -80,7 +81,11 @@ class Solution(eqx.Module):
     (entries past ``t_end`` are unspecified); ``final``: the state at
     ``t_end`` (s); ``result``: the ``diffrax.RESULTS`` of the solve;
     ``stats``: diffrax's step counts (``num_steps``, ``num_accepted_steps``,
-    ``num_rejected_steps``).
+    ``num_rejected_steps``); ``crossings``: how many times an element
+    changed between slack and taut from one accepted step to the next, and
+    ``first_crossing`` (s) the end of the first step where one did (``inf``
+    if none); both are ``0``, ``inf`` unless the solve counted them
+    (``SolverOptions.count_slack``).
     """
 
     observables: dict
@@ -88,6 +93,8 @@ class Solution(eqx.Module):
     t_end: jax.Array
     result: diffrax.RESULTS
     stats: dict
+    crossings: jax.Array = eqx.field(default_factory=lambda: jnp.zeros((), jnp.int64))
+    first_crossing: jax.Array = eqx.field(default_factory=lambda: jnp.asarray(jnp.inf))
 
 
 # --------------------------------------------------------------------------
@@ -202,40 +209,61 @@ def _ask_host(t0, t1, accepted):
 
 
 @functools.cache
-def stepper(method: str, after: Callable, watched: bool = False):
+def stepper(method: str, after: Callable, watched: bool = False, switches: Callable | None = None):
     """diffrax's ``method`` whose every step ends with ``after``.
 
     ``after(t0, t1, y0, y1, y_error, args, solver_state) -> (y1, y_error, solver_state)``
 
-    ``after`` is a module-level function (it is part of the class identity,
-    so one class, and one compile, serves every call).
+    ``after`` and ``switches`` are module-level functions (they are part of
+    the class identity, so one class, and one compile, serves every call).
 
     ``watched``: the solver state also counts accepted steps (a rejected
     step's state is discarded, so the count holds), and every
     :data:`WATCH_EVERY` of them the step asks the host whether to stop
     (:func:`_ask_host`); a stop ends the solve after this step (once
     accepted) with :data:`STOPPED`, its saves and final state kept.
+
+    ``switches(t, y, args) -> bool array``: the side of a switch each part
+    of the model is on (e.g. each element taut or slack). The solver state
+    then also carries the last accepted pattern, the number of parts that
+    changed side between accepted steps and the first time one did
+    (:attr:`Solution.crossings`).
     """
     base = SOLVERS[method]
 
     def init(self, terms, t0, t1, y0, args):
         state = base.init(self, terms, t0, t1, y0, args)
-        return (state, jnp.zeros((), jnp.int64)) if watched else state
+        extra = {}
+        if watched:
+            extra["accepted"] = jnp.zeros((), jnp.int64)
+        if switches is not None:
+            extra["pattern"] = switches(t0, y0, args)
+            extra["crossings"] = jnp.zeros((), jnp.int64)
+            extra["first_crossing"] = jnp.asarray(jnp.inf, jnp.float64)
+        return (state, extra) if extra else state
 
     def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
+        extra = {}
+        if watched or switches is not None:
+            solver_state, extra = solver_state
         if watched:
-            solver_state, accepted = solver_state
-            stop = _ask_host(t0, t1, accepted)
+            stop = _ask_host(t0, t1, extra["accepted"])
         y1, y_error, dense_info, solver_state, result = base.step(
             self, terms, t0, t1, y0, args, solver_state, made_jump
         )
         y1, y_error, solver_state = after(t0, t1, y0, y1, y_error, args, solver_state)
         if watched:
             result = diffrax.RESULTS.where(stop, STOPPED, result)
-            solver_state = (solver_state, accepted + 1)
-        return y1, y_error, dense_info, solver_state, result
+            extra = {**extra, "accepted": extra["accepted"] + 1}
+        if switches is not None:
+            pattern = jax.lax.stop_gradient(switches(t1, y1, args))
+            changed = jnp.sum(pattern != extra["pattern"])
+            first = jnp.where((changed > 0) & jnp.isinf(extra["first_crossing"]), t1, extra["first_crossing"])
+            extra = {**extra, "pattern": pattern, "crossings": extra["crossings"] + changed,
+                     "first_crossing": jax.lax.stop_gradient(first)}
+        return y1, y_error, dense_info, (solver_state, extra) if extra else solver_state, result
 
-    name = f"{'Watched' if watched else 'Stepped'}{base.__name__}"
+    name = f"{'Watched' if watched else 'Stepped'}{'Switching' if switches else ''}{base.__name__}"
     return type(name, (base,), {"init": init, "step": step})
 
 
@@ -260,6 +288,7 @@ def integrate(
     norm=None,
     stop_on_nonfinite: bool = True,
     linearisation: rosenbrock.Linearisation | None = None,
+    switches: Callable | None = None,
 ) -> Solution:
     """One ``diffeqsolve`` from ``t0`` to ``t1`` (s), saving ``observe_fn(t, y, args)`` at ``ts``.
 
@@ -276,6 +305,8 @@ def integrate(
         stop_on_nonfinite: end the solve with ``RESULTS.event_occurred`` when the state goes non-finite.
         linearisation: how a Rosenbrock-W method gets its ``W`` from ``(t, y, args)``
             (default :data:`esail_jax.rosenbrock.TETHERS`, for a single System; unused by explicit methods).
+        switches: a module-level ``(t, y, args) -> bool array`` whose changes between
+            accepted steps are counted (:func:`stepper`, :attr:`Solution.crossings`).
 
     With ``options.progress`` or ``options.interruptible`` the solve reports
     to the host every :data:`WATCH_EVERY` accepted steps (:mod:`esail_jax.watch`),
@@ -290,8 +321,9 @@ def integrate(
         controller = diffrax.PIDController(rtol=controls.rtol, atol=controls.atol, jump_ts=jumps, **kw)
     else:
         controller = diffrax.ConstantStepSize()
-    saveat = diffrax.SaveAt(subs=[diffrax.SubSaveAt(ts=ts, fn=observe_fn), diffrax.SubSaveAt(t1=True)])
-    solver = stepper(options.method, after, options.watched)
+    saveat = diffrax.SaveAt(subs=[diffrax.SubSaveAt(ts=ts, fn=observe_fn), diffrax.SubSaveAt(t1=True)],
+                            solver_state=switches is not None)
+    solver = stepper(options.method, after, options.watched, switches)
     implicit = linearisation is not None and issubclass(solver, rosenbrock.RosenbrockW)
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(field),
@@ -309,7 +341,11 @@ def integrate(
         throw=False,
     )
     obs, final = sol.ys
-    return Solution(obs, jax.tree.map(lambda x: x[0], final), sol.ts[1][0], sol.result, sol.stats)
+    out = Solution(obs, jax.tree.map(lambda x: x[0], final), sol.ts[1][0], sol.result, sol.stats)
+    if switches is None:
+        return out
+    extra = sol.solver_state[1]
+    return eqx.tree_at(lambda o: (o.crossings, o.first_crossing), out, (extra["crossings"], extra["first_crossing"]))
 
 
 def _observe_projected(t, y, system):
@@ -321,4 +357,5 @@ def integrate_system(system, y0, t0, t1, ts, *, options: SolverOptions, controls
     """:func:`integrate` of one assembled :class:`~esail_jax.system.System` (the single-run case)."""
     jumps = jump_times(system.structure, system.params) if options.adaptive else None
     return integrate(vector_field, y0, system, t0, t1, ts, _observe_projected,
-                     options=options, controls=controls, jumps=jumps)
+                     options=options, controls=controls, jumps=jumps,
+                     switches=taut if options.count_slack else None)

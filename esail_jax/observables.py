@@ -56,14 +56,40 @@ def energy(ev, state, system):
     return kinetic + ev.ref_vel @ momentum + strain + p.gravity * grav
 
 
+def total_mass(system):
+    """Mass (kg) of the whole system: hub, tethers, remote units and reels."""
+    return jnp.sum(system.first_moments * _point_mask(system))
+
+
+def system_cm(q, system):
+    """Centre of mass (3,) of the whole system from coordinates ``q`` (3, n) relative to the reference orbit.
+
+    Positions give its position (m), rates ``q'`` its velocity (m/s).
+    """
+    return q @ system.first_moments / total_mass(system)
+
+
+def sun_distance(ref, x, r0):
+    """``(|ref + x|, |ref + x| - r0)`` (m) of a point ``x`` (3,) relative to the reference orbit ``ref`` (3,).
+
+    The increment is computed without cancellation (``|ref + x|^2 - r0^2``
+    expanded with ``|ref|^2 - r0^2 = (ref - ref0) . (ref + ref0)``,
+    ``ref0 = [r0, 0, 0]`` the reference orbit's start), so a millimetre is
+    resolved at 1 au.
+    """
+    ref0 = jnp.stack([r0, 0.0, 0.0])
+    pos = ref + x
+    dist = jnp.sqrt(pos @ pos)
+    ref_sq = (ref - ref0) @ (ref + ref0)
+    return dist, (ref_sq + 2.0 * (ref @ x) + x @ x) / (dist + r0)
+
+
 def angular_momentum(state, system):
     """Angular momentum (3,) about the system CM: ``sum_ab M_ab q_a x q'_b - m x_cm x v_cm``."""
     q, qd = state.q, state.qd
     h = jnp.sum(jnp.cross(q, system.mass_action(qd), axis=0), axis=1)
-    mtot = jnp.sum(system.first_moments * _point_mask(system))
-    x_cm = q @ system.first_moments / mtot
-    v_cm = qd @ system.first_moments / mtot
-    return h - mtot * jnp.cross(x_cm, v_cm)
+    x_cm, v_cm = system_cm(q, system), system_cm(qd, system)
+    return h - total_mass(system) * jnp.cross(x_cm, v_cm)
 
 
 def _point_mask(system):
@@ -87,11 +113,10 @@ def observe(t, state, system):
     q, qd = state.q, state.qd
     a = hub.frame(ev.hub, system.d)
     cm = ev.hub[:, 0]
-    ref0 = jnp.stack([p.sun_distance, 0.0, 0.0])
     pos = ev.ref_pos + cm
-    dist = jnp.sqrt(pos @ pos)
-    ref_sq = (ev.ref_pos - ref0) @ (ev.ref_pos + ref0)
-    increment = (ref_sq + 2.0 * (ev.ref_pos @ cm) + cm @ cm) / (dist + p.sun_distance)
+    x_cm = system_cm(q, system)
+    dist, increment = sun_distance(ev.ref_pos, x_cm, p.sun_distance)
+    hub_dist, hub_increment = sun_distance(ev.ref_pos, cm, p.sun_distance)
 
     omega = hub.angular_velocity(ev.hub, ev.hub_rate, system.d)
     omega_dot = hub.angular_acceleration(ev.hub, ev.accel[:, :4], system.d)
@@ -131,6 +156,8 @@ def observe(t, state, system):
     return {
         "sun_distance": dist,
         "sun_distance_increment": increment,
+        "hub_sun_distance": hub_dist,
+        "hub_sun_distance_increment": hub_increment,
         "hub_omega_b": a.T @ omega,
         "hub_omega_dot_b": a.T @ omega_dot,
         "hub_spin_rate": omega @ a[:, 0],
@@ -148,6 +175,7 @@ def observe(t, state, system):
         "nutation_angle": jnp.where(jnp.abs(a[:, 0] @ n) < 1.0, jnp.arccos(jnp.where(jnp.abs(a[:, 0] @ n) < 1.0, a[:, 0] @ n, 0.0)), jnp.where(a[:, 0] @ n > 0, 0.0, jnp.pi)),  # gradient-safe at |cos| = 1
         "coning_angle": coning,
         "coning_angle_mean": jnp.mean(coning),
+        "sun_side": jnp.sign(n @ sun_dir),
         "sail_angle": jnp.where(jnp.abs(n @ sun_dir) < 1.0, jnp.arccos(jnp.where(jnp.abs(n @ sun_dir) < 1.0, n @ sun_dir, 0.0)), jnp.where(n @ sun_dir > 0, 0.0, jnp.pi)),  # gradient-safe at |cos| = 1
         "energy": energy(ev, state, system),
         "angular_momentum": angular_momentum(state, system),

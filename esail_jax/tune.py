@@ -48,7 +48,7 @@ import optax
 
 from . import config as config_mod
 from .config import Config, ConfigError
-from .gradients import CONFIG_KEYS, observables_fn
+from .gradients import CONFIG_KEYS, observables_fn, warn_slack
 from .model import model_from_config
 from .watch import Watch, signals_caught, stop_requested
 from ._callable import make_callable
@@ -93,7 +93,12 @@ class TuneResult:
     (``steps + 1`` entries: the start and after every step; fewer when the
     run stopped early); ``values``: the iterates (one row per loss, one
     column per key); ``keys``, ``objective``, ``optimizer``;
-    ``interrupted``: the signal that stopped the tuning (``None``: it ran to the end).
+    ``interrupted``: the signal that stopped the tuning (``None``: it ran to the end);
+    ``slack_crossings``, ``first_slack_crossing``: per iterate, how many
+    times an element went slack or taut in its run and when first (s;
+    ``inf``: never). With the hard tension switch a non-zero count makes that
+    iterate's gradient unreliable, and :func:`tune` warns
+    (:class:`~esail_jax.gradients.SlackCrossingWarning`).
     """
 
     config: Config
@@ -104,6 +109,8 @@ class TuneResult:
     objective: str
     optimizer: str
     interrupted: str | None = None
+    slack_crossings: np.ndarray | None = None
+    first_slack_crossing: np.ndarray | None = None
 
     @property
     def best_params(self) -> dict:
@@ -135,9 +142,13 @@ class TuneResult:
             f"{f', interrupted by {self.interrupted}' if self.interrupted else ''}\n"
         )
         _atomic_write(toml_path, header + self.config.to_toml())
-        rows = [["step", "loss", *self.keys]]
+        rows = [["step", "loss", "slack_crossings", "first_slack_crossing", *self.keys]]
+        n = len(self.history)
+        counts = self.slack_crossings if self.slack_crossings is not None else np.zeros(n, int)
+        firsts = self.first_slack_crossing if self.first_slack_crossing is not None else np.full(n, np.inf)
         for i, (loss, vals) in enumerate(zip(self.history, self.values)):
-            rows.append([str(i), repr(float(loss)), *(repr(float(v)) for v in vals)])
+            rows.append([str(i), repr(float(loss)), str(int(counts[i])), repr(float(firsts[i])),
+                         *(repr(float(v)) for v in vals)])
         _atomic_write(history_path, "".join(",".join(r) + "\n" for r in rows))
         return toml_path, history_path
 
@@ -210,26 +221,31 @@ class _Problem(eqx.Module):
             out[key] = v0 * jnp.exp(x[key]) if log else v0 + scale * x[key]
         return out
 
-    def __call__(self, x):
+    def with_crossings(self, x):
+        """``(loss, (crossings, first crossing))``: the loss and the run's slack/taut transitions."""
         values = self.values(x)
         sol = self.f.solve(values)
         obs, result = sol.observables, sol.result
         loss = self.objective(obs, self.f.ts, self.f.params_for(values))
-        return jnp.where(result == diffrax.RESULTS.successful, loss, jnp.nan)
+        return jnp.where(result == diffrax.RESULTS.successful, loss, jnp.nan), (sol.crossings, sol.first_crossing)
+
+    def __call__(self, x):
+        return self.with_crossings(x)[0]
 
 
 @eqx.filter_jit
 def _adam_like_step(problem, opt, x, state):
-    loss, grad = jax.value_and_grad(problem)(x)
+    (loss, crossings), grad = jax.value_and_grad(problem.with_crossings, has_aux=True)(x)
     updates, state = opt.update(grad, state, x)
-    return optax.apply_updates(x, updates), state, loss
+    return optax.apply_updates(x, updates), state, loss, crossings
 
 
 @eqx.filter_jit
 def _lbfgs_step(problem, opt, x, state):
     loss, grad = optax.value_and_grad_from_state(problem)(x, state=state)
+    crossings = problem.with_crossings(x)[1]  # one more primal solve: optax's line search keeps no aux
     updates, state = opt.update(grad, state, x, value=loss, grad=grad, value_fn=problem)
-    return optax.apply_updates(x, updates), state, loss
+    return optax.apply_updates(x, updates), state, loss, crossings
 
 
 @functools.lru_cache(maxsize=None)
@@ -324,15 +340,16 @@ def tune(
     opt = _optimizer(optimizer, float(learning_rate))
     step_fn = _lbfgs_step if optimizer == "lbfgs" else _adam_like_step
     state = opt.init(x)
-    losses, iterates = [], []
+    losses, iterates, crossings = [], [], []
     with signals_caught(handle_signals):
         for i in range(steps + 1):
             values = [float(v) for v in problem.values(x).values()]
-            x_new, state_new, loss = step_fn(problem, opt, x, state)
+            x_new, state_new, loss, (count, first) = step_fn(problem, opt, x, state)
             if stop_requested():  # the solve behind this loss stopped early (a stop set earlier ends it at once)
                 break
             iterates.append(values)
             losses.append(float(loss))
+            crossings.append((int(count), float(first)))
             if i == steps or not math.isfinite(losses[-1]):
                 break
             x, state = x_new, state_new
@@ -340,12 +357,15 @@ def tune(
                 callback(i, losses[-1], dict(zip(keys, iterates[-1])))
         interrupted = (Watch.signal or "a signal") if Watch.stop.is_set() else None
     if not iterates:  # stopped during the first solve: the start, not evaluated
-        iterates, losses = [values], [math.nan]
+        iterates, losses, crossings = [values], [math.nan], [(0, math.inf)]
     tuned = dict(zip(keys, iterates[_best(losses)]))
     new_cfg = cfg.replace(**{k: _in_range(k, v) for k, v in tuned.items()})
+    counts, firsts = (np.asarray(c) for c in zip(*crossings))
+    warn_slack(f.structure, counts.max(), firsts.min(), stacklevel=2)
     return TuneResult(
         config=new_cfg, keys=keys, params=tuned, history=np.asarray(losses),
         values=np.asarray(iterates), objective=name, optimizer=optimizer, interrupted=interrupted,
+        slack_crossings=counts, first_slack_crossing=firsts,
     )
 
 

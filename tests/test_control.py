@@ -377,6 +377,33 @@ def test_remote_torque_integrates_to_the_angular_momentum_change(windowed):
     assert abs(change - integral) < 1e-3 * abs(change)
 
 
+@pytest.mark.parametrize("alpha, sense", [(150.0, 1.0), (-120.0, -1.0), (180.0, 1.0), (95.0, -1.0)])
+def test_control_is_the_same_at_every_sail_angle_and_spin_sense(windowed, alpha, sense):
+    """The windowed run turned to sail angle ``alpha`` and with the spin reversed (``sense`` -1) is the same run.
+
+    Gravity and thrust off, nothing depends on the attitude; reversing the
+    spin and the target is the mirror image of the sail (its tethers
+    relabelled). So the spin rates, the hub torque and the remote-unit
+    forces are ``sense`` times the alpha = 0 run's at every save, within
+    1e-6 of their swing (the step sequences differ at the solver's rtol of
+    1e-9). Before the spin sense was defined once, the remote units pushed
+    against the spin beyond 90 deg (a saturated force of the wrong sign, a
+    100 % error). Also ``sail_angle`` = |alpha| and ``sun_side`` = sign(cos alpha).
+    """
+    c0, ts, obs0, _ = windowed
+    c = c0.replace(**{
+        "attitude.sail_angle_deg": alpha, "hub.spin_rate": sense * W0, "control.desired_spin_rate": sense * W_DES,
+    })
+    _, obs, _ = run(c, 600.0, equilibrium_state(c))
+    for name in ("spin_rate", "hub_spin_rate", "control_torque", "control_force"):
+        swing = np.ptp(obs0[name])
+        assert swing > 0, name
+        np.testing.assert_allclose(sense * obs[name], obs0[name], rtol=0, atol=1e-6 * swing, err_msg=name)
+    np.testing.assert_allclose(obs["sail_angle"][0], math.radians(abs(alpha)), atol=1e-12)
+    assert np.all(obs["sun_side"] == np.sign(math.cos(math.radians(alpha))))
+    assert np.max(obs["nutation_angle"]) < 1e-6
+
+
 # ---------------------------------------------------------------- saturation
 
 

@@ -107,8 +107,42 @@ def test_no_thrust_type_ii_stays_steady(no_thrust_run):
     assert np.abs(obs["r_cm_b"]).max() < 1e-3
     assert np.abs(obs["r_ct_b"]).max() == 0.0  # no thrust: CT defined as Ob
     assert np.abs(obs["sun_distance_increment"]).max() < 1e-3
+    assert np.abs(obs["hub_sun_distance_increment"]).max() < 1e-3
     assert abs(obs["spin_rate"].mean() / 0.004 - 1.0) < 0.01
     assert np.abs(obs["thrust_b"]).max() == 0.0
+
+
+def test_sun_distance_is_the_whole_sails_centre_of_mass():
+    """``sun_distance`` is the system CM's, ``hub_sun_distance`` the hub's.
+
+    Type I at alpha = 0 puts the tethers, remote units and aux ring in a
+    plane 0.5 m behind the hub CM along the Sun line (Xb = +Xs), so at the
+    unstretched start the system CM is ``-0.5 m_sail / m_total`` from the
+    hub CM along the Sun line: the two increments differ by that (here
+    -3.8 mm), to 1e-12 m, with the hub's increment exactly 0. At alpha = 90
+    deg the offset is across the Sun line: the CM's increment is second
+    order, ``d^2 / 2 R`` (~2e-16 m), so 0 to 1e-12 m.
+    """
+    cfg = small_config(**{"attitude.configuration": "I"})
+    model = model_from_config(cfg)
+
+    @jax.jit
+    def at_start(params):
+        system = assemble(model.structure, params)
+        return observe(0.0, initial.unstretched(system), system)
+
+    p = cfg
+    m_sail = p.main_tether.count * (
+        p.main_tether.linear_density * p.main_tether.length + p.remote_unit.mass
+        + p.aux_tether.linear_density * es.config.aux_chord(p.hub.radius, p.main_tether.length, p.main_tether.count)
+    )
+    offset = -0.5 * m_sail / (m_sail + p.hub.mass)
+    obs = at_start(model.params)
+    assert float(obs["hub_sun_distance_increment"]) == 0.0
+    assert abs(float(obs["sun_distance_increment"]) - offset) < 1e-12
+    assert abs(float(obs["sun_distance"] - obs["hub_sun_distance"]) - offset) < 1e-4  # absolute: 3e-5 m spacing at 1 au
+    side = at_start(model_from_config(cfg.replace(**{"attitude.sail_angle_deg": 90.0})).params)
+    assert abs(float(side["sun_distance_increment"])) < 1e-12
 
 
 def test_constraints_hold_to_the_papers_tolerance(no_thrust_run):

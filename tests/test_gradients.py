@@ -198,7 +198,10 @@ def test_sensitivity_cli_json_matches_forward_mode(setup, capsys):
     captured = capsys.readouterr()
     assert code == 0, captured.err
     out = json.loads(captured.out)
-    assert list(out) == [f"{o}@2" for o in OF]
+    assert list(out) == [f"{o}@2" for o in OF] + ["slack_crossings"]
+    crossings = out.pop("slack_crossings")
+    assert crossings["count"] == setup["sens"].slack_crossings and isinstance(crossings["count"], int)
+    assert (crossings["first_time"] is None) == (crossings["count"] == 0)
     for i, o in enumerate(OF):
         assert list(out[f"{o}@2"]) == list(WRT)
         for k, key in enumerate(WRT):

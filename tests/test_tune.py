@@ -59,8 +59,10 @@ def test_tuned_toml_round_trips(result, tiny):
         assert back[key] == result.params[key]
     assert back["main_tether.length"] == TINY["main_tether.length"]
     table = read_history(hist)
-    assert list(table) == ["step", "loss", *KEYS]
+    assert list(table) == ["step", "loss", "slack_crossings", "first_slack_crossing", *KEYS]
     np.testing.assert_array_equal(table["loss"], result.history)
+    np.testing.assert_array_equal(table["slack_crossings"], result.slack_crossings)  # one per iterate
+    np.testing.assert_array_equal(table["first_slack_crossing"], result.first_slack_crossing)
     np.testing.assert_array_equal(table[KEYS[0]], result.values[:, 0])
 
 
