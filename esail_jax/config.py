@@ -228,7 +228,7 @@ _SCHEMA: dict[str, dict[str, Key]] = {
         "start": _f(0.0, "s", "Time the reel-out starts.", **_NONNEG, param="deployment_start", differentiable=False),
     },
     "initial": {
-        "state": _s("unstretched", "Start from unstretched tethers or the spinning static equilibrium.", ("unstretched", "equilibrium"), structural=True),
+        "state": _s("equilibrium", "Start from the spinning static equilibrium (the default: it reproduces the paper's steady sail) or from unstretched tethers at zero tension (the paper's stated start; the undamped hub then tumbles within ~1000 s, docs/model.md section 6).", ("unstretched", "equilibrium"), structural=True),
     },
     "solver": {
         "method": _s("dopri8", "Time integration method: an explicit Runge-Kutta method of diffrax, or a linearly implicit Rosenbrock-W method (ros34pw2, ros34pw3) with the tethers' axial stiffness implicit.", SOLVER_CLASSES, structural=True),
@@ -447,7 +447,8 @@ def _deploy_start(v):
     if v["deployment"]["enabled"] and v["initial"]["state"] != "unstretched":
         return (
             f"initial.state = {v['initial']['state']!r} with deployment.enabled = true: a deploying sail "
-            "starts unstretched (initial.state must be 'unstretched')"
+            "starts unstretched; set initial.state = 'unstretched' (the default, 'equilibrium', is a steady "
+            "spin at a fixed length)"
         )
     return None
 

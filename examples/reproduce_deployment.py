@@ -8,8 +8,16 @@ the spin rates of hub and sail during deployment and how close they stay,
 the spin rate angular momentum conservation alone would give at the end of
 the reel-out, and the time to reach 0.0045 rad/s after deployment stops.
 
+Beside the simulated values it prints the rigid-sail budget: the sail's
+spin inertia ``J(L)`` as the tethers pay out (hub, reels, deployed main
+tethers, remote units with their stowed auxiliary tether, deployed
+auxiliary chords), and ``dH/dt = sat(k_c (w_des - w)) + m R sat(k_t (w_des
+- w))`` integrated with ``w = H / J(L)``: the spin at the end of the
+reel-out, its minimum, and when it is back within 1 % of ``w_des``.
+
     python examples/reproduce_deployment.py                          # the paper's sail (long)
     python examples/reproduce_deployment.py --count 4 --elements 5   # a reduced sail
+    python examples/reproduce_deployment.py --budget-only            # the rigid budget alone (seconds)
 """
 
 import argparse
@@ -23,12 +31,90 @@ import esail_jax.plot
 HERE = Path(__file__).resolve().parent
 
 
+def spin_inertia(cfg, length):
+    """Spin inertia (kg m^2) of the rigid, flat sail with main tethers of ``length`` (m) deployed."""
+    m, r = cfg.main_tether.count, cfg.hub.radius
+    rho, rho_aux = cfg.main_tether.linear_density, cfg.aux_tether.linear_density
+    final = cfg.deployment.final_length
+    big_r = r + length
+    j = 0.5 * cfg.hub.mass * r**2
+    j += m * rho * (final - length) * r**2  # undeployed main tether on the reels at the anchors
+    j += m * rho * (big_r**3 - r**3) / 3.0  # deployed main tether, uniform from r to R
+    ru = cfg.remote_unit.mass
+    if cfg.aux_tether.enabled:
+        sin, cos = np.sin(np.pi / m), np.cos(np.pi / m)
+        chord, chord_final = 2.0 * big_r * sin, 2.0 * (r + final) * sin
+        ru = ru + rho_aux * (chord_final - chord)  # the aux tether still stowed in each remote unit
+        j += m * rho_aux * chord * ((big_r * cos) ** 2 + chord**2 / 12.0)
+    return j + m * ru * big_r**2
+
+
+def rigid_budget(cfg, dt=1.0):
+    """The rigid sail's spin under saturated control while the tethers pay out: a dict of arrays and numbers.
+
+    ``H' = sat(k_c (w_des - w), tau_max) + m R sat(k_t (w_des - w), F_max)`` inside the
+    control window, ``w = H / J(L(t))``, explicit steps of ``dt`` s.
+    """
+    dep, c = cfg.deployment, cfg.control
+    stop = dep.start + (dep.final_length - dep.initial_length) / dep.speed
+    t = np.arange(0.0, cfg.output.duration + dt, dt)
+    length = np.clip(dep.initial_length + dep.speed * (t - dep.start), dep.initial_length, dep.final_length)
+    inertia = spin_inertia(cfg, length)
+    h = np.empty_like(t)
+    h[0] = inertia[0] * cfg.hub.spin_rate
+    hub = c.mode in ("hub", "hub+remote")
+    remote = c.mode == "hub+remote"
+    control_stop = np.inf if c.stop is None else c.stop
+    for k in range(len(t) - 1):
+        w = h[k] / inertia[k]
+        torque = 0.0
+        if c.start <= t[k] < control_stop:
+            if hub:
+                torque += np.clip(c.gain_hub * (c.desired_spin_rate - w), -c.max_torque, c.max_torque)
+            if remote:
+                arm = cfg.hub.radius + length[k]
+                torque += cfg.main_tether.count * arm * np.clip(
+                    c.gain_remote * (c.desired_spin_rate - w), -c.max_force, c.max_force)
+        h[k + 1] = h[k] + dt * torque
+    w = h / inertia
+    after = np.nonzero((t > stop) & (w >= 0.99 * c.desired_spin_rate))[0]
+    return {
+        "t": t, "length": length, "inertia": inertia, "momentum": h, "spin": w, "stop": stop,
+        "spin_at_stop": float(np.interp(stop, t, w)), "spin_min": float(w.min()),
+        "recovery_h": float((t[after[0]] - stop) / 3600.0) if after.size else None,
+    }
+
+
+def budget_lines(cfg, budget):
+    """The rigid budget as text."""
+    c = cfg.control
+    need = float(budget["inertia"][-1] * c.desired_spin_rate)
+    stop = budget["stop"]
+    window = budget["t"] <= stop
+    gained = float(budget["momentum"][window][-1] - budget["momentum"][0])
+    rec = budget["recovery_h"]
+    return [
+        "rigid-sail budget:",
+        f"  J(L): {budget['inertia'][0]:.4g} kg m^2 at {cfg.deployment.initial_length:g} m, "
+        f"{budget['inertia'][-1]:.4g} at {cfg.deployment.final_length:g} m",
+        f"  H: {budget['momentum'][0]:.4g} N m s at the start; {need:.4g} needed for {c.desired_spin_rate:g} rad/s "
+        f"at the final length; the saturated controls add {gained:.4g} during the reel-out",
+        (f"  spin at the end of the reel-out {budget['spin_at_stop']:.5f} rad/s" if stop <= budget["t"][-1]
+         else "  the reel-out does not end within the run")
+        + f" (minimum {budget['spin_min']:.5f}; conservation alone: "
+        f"{budget['momentum'][0] / budget['inertia'][-1]:.5f} at the final length)",
+        "  back within 1 % of w_des " + (f"{rec:.2f} h after the reel-out stops" if rec is not None
+                                         else "not within the run"),
+    ]
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--count", type=int, default=None, help="main tethers (default: the file's 12)")
     ap.add_argument("--elements", type=int, default=None, help="element capacity per main tether")
     ap.add_argument("--duration", type=float, default=None, help="simulated seconds (default 10 h)")
     ap.add_argument("--out", default="deployment_results")
+    ap.add_argument("--budget-only", action="store_true", help="print the rigid-sail budget and stop")
     args = ap.parse_args()
     cfg = es.load_config(HERE / "deployment_1km_10km.toml")
     over = {"output.progress": False}
@@ -39,6 +125,10 @@ def main():
     if args.duration:
         over["output.duration"] = args.duration
     cfg = cfg.replace(**over)
+    budget = rigid_budget(cfg)
+    if args.budget_only:
+        print("\n".join(budget_lines(cfg, budget)))
+        return
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     ds = es.simulate(cfg)
@@ -49,17 +139,21 @@ def main():
     t = ds.time.values
     w_t, w_c = ds.spin_rate.values, ds.hub_spin_rate.values
     during = (t >= dep.start) & (t <= stop)
+    gap = (w_c - w_t)[during]
     lines = [
         f"status {ds.attrs['status']}: {ds.attrs['message']}; {ds.attrs['num_steps']} steps, "
         f"{ds.attrs['wall_time']:.0f} s wall",
         f"during deployment: sail spin {w_t[during].min():.5f}..{w_t[during].max():.5f} rad/s, "
-        f"hub spin {w_c[during].min():.5f}..{w_c[during].max():.5f} rad/s, "
-        f"max |w_c - w_t| {np.abs(w_c - w_t)[during].max():.2e} rad/s",
-        f"minimum main tension during deployment {float(ds.tension_main_max.min()):.3e} N (largest per tether)",
+        f"hub spin {w_c[during].min():.5f}..{w_c[during].max():.5f} rad/s; w_c - w_t: mean {gap.mean():.2e}, "
+        f"rms {np.sqrt(np.mean(gap**2)):.2e}, max |.| {np.abs(gap).max():.2e} rad/s",
+        f"minimum main tension during deployment "
+        f"{float(ds.tension_main_max.values[during].min()):.3e} N (largest along each tether)",
+        f"sail spin at the end of the reel-out {float(np.interp(stop, t, w_t)):.5f} rad/s, minimum {w_t.min():.5f}",
     ]
     reached = np.nonzero((t > stop) & (w_t >= 0.99 * cfg.control.desired_spin_rate))[0]
-    lines.append("time to 0.0045 rad/s (within 1%) after deployment stops: "
-                 + (f"{(t[reached[0]] - stop) / 3600:.2f} h" if reached.size else "not reached in the run"))
+    lines.append("back within 1 % of w_des after the reel-out stops: "
+                 + (f"{(t[reached[0]] - stop) / 3600:.2f} h" if reached.size else "not within the run"))
+    lines += budget_lines(cfg, budget)
     text = "\n".join(lines)
     print(text)
     (out / "findings.txt").write_text(text + "\n")

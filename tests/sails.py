@@ -6,6 +6,7 @@ import esail_jax as es
 SMALL = {
     "main_tether.count": 4, "main_tether.length": 1000.0, "main_tether.elements": 4,
     "aux_tether.elements": 2, "output.progress": False, "solver.rtol": 1e-7, "solver.atol": 1e-7,
+    "initial.state": "unstretched",
 }
 """4 tethers x 4 elements of 1 km, a 2-element aux ring: the dynamics, failure and checkpoint tests."""
 

@@ -116,7 +116,7 @@ def _shape(model):
 @pytest.mark.parametrize("dotted", [d for d, _ in C.iter_keys()])
 def test_structural_flag_matches_what_a_key_changes(dotted):
     """A key marked structural changes the static model (structure, options or saved times); no other key does."""
-    base = es.default_config().replace(**{"output.duration": 600.0, "control.mode": "hub"})
+    base = es.default_config().replace(**{"output.duration": 600.0, "control.mode": "hub", "initial.state": "unstretched"})
     key = dict(C.iter_keys())[dotted]
     new = _other_value(key, base[dotted])
     try:

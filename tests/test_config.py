@@ -183,7 +183,8 @@ BAD_CONFIGS = [
     ({"control": {"mode": "hub", "start": 54000.0}}, "control.start", "after the run ends"),
     ({"output": {"save_interval": 60.0, "duration": 30.0}}, "output.save_interval", "output.duration"),
     ({"output": {"checkpoint_interval": 0.0}}, "output.checkpoint_interval", "> 0"),
-    ({"deployment": {"enabled": True, "initial_length": 5000.0, "final_length": 1000.0}},
+    ({"deployment": {"enabled": True, "initial_length": 5000.0, "final_length": 1000.0},
+      "initial": {"state": "unstretched"}},
      "deployment.final_length", "deployment.initial_length"),
     ({"aux_tether": {"length": -1.0}}, "aux_tether.length", "> 0"),
     ({"initial": {"state": "relaxed"}}, "initial.state", "'equilibrium'"),
@@ -213,6 +214,7 @@ def test_valid_edges_are_accepted():
         environment={"sun_distance_au": 100.0},
         control={"mode": "hub", "start": 10.0, "stop": 10.000001},
         deployment={"enabled": True, "initial_length": 10.0, "final_length": 10.0, "speed": 0.0},
+        initial={"state": "unstretched"},
     )
     assert cfg.attitude.sail_angle_deg == -180.0
 

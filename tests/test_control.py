@@ -377,22 +377,43 @@ def test_remote_torque_integrates_to_the_angular_momentum_change(windowed):
     assert abs(change - integral) < 1e-3 * abs(change)
 
 
-@pytest.mark.parametrize("alpha, sense", [(150.0, 1.0), (-120.0, -1.0), (180.0, 1.0), (95.0, -1.0)])
-def test_control_is_the_same_at_every_sail_angle_and_spin_sense(windowed, alpha, sense):
+@pytest.fixture(scope="module")
+def windowed_by_configuration(cfg, windowed):
+    """The windowed run at alpha = 0 for each spin-plane configuration (I, II, III), computed on demand."""
+    runs = {"II": windowed[2]}
+
+    def get(configuration):
+        if configuration not in runs:
+            c = windowed[0].replace(**{"attitude.configuration": configuration})
+            runs[configuration] = run(c, 600.0, equilibrium_state(c))[1]
+        return runs[configuration]
+
+    return get
+
+
+@pytest.mark.parametrize("alpha, sense, configuration", [
+    (150.0, 1.0, "II"), (-120.0, -1.0, "II"), (180.0, 1.0, "II"), (95.0, -1.0, "II"),
+    (135.0, 1.0, "I"), (-150.0, -1.0, "III"),
+])
+def test_control_is_the_same_at_every_sail_angle_and_spin_sense(windowed, windowed_by_configuration,
+                                                               alpha, sense, configuration):
     """The windowed run turned to sail angle ``alpha`` and with the spin reversed (``sense`` -1) is the same run.
 
     Gravity and thrust off, nothing depends on the attitude; reversing the
     spin and the target is the mirror image of the sail (its tethers
     relabelled). So the spin rates, the hub torque and the remote-unit
-    forces are ``sense`` times the alpha = 0 run's at every save, within
-    1e-6 of their swing (the step sequences differ at the solver's rtol of
-    1e-9). Before the spin sense was defined once, the remote units pushed
-    against the spin beyond 90 deg (a saturated force of the wrong sign, a
-    100 % error). Also ``sail_angle`` = |alpha| and ``sun_side`` = sign(cos alpha).
+    forces are ``sense`` times the alpha = 0 run's of the same spin-plane
+    configuration at every save, within 1e-6 of their swing (the step
+    sequences differ at the solver's rtol of 1e-9). Before the spin sense
+    was defined once, the remote units pushed against the spin beyond 90 deg
+    (a saturated force of the wrong sign, a 100 % error). Also
+    ``sail_angle`` = |alpha| and ``sun_side`` = sign(cos alpha).
     """
-    c0, ts, obs0, _ = windowed
+    c0 = windowed[0]
+    obs0 = windowed_by_configuration(configuration)
     c = c0.replace(**{
-        "attitude.sail_angle_deg": alpha, "hub.spin_rate": sense * W0, "control.desired_spin_rate": sense * W_DES,
+        "attitude.sail_angle_deg": alpha, "attitude.configuration": configuration,
+        "hub.spin_rate": sense * W0, "control.desired_spin_rate": sense * W_DES,
     })
     _, obs, _ = run(c, 600.0, equilibrium_state(c))
     for name in ("spin_rate", "hub_spin_rate", "control_torque", "control_force"):

@@ -25,6 +25,7 @@ def _config(**extra):
         "main_tether.count": 4, "main_tether.elements": 3, "aux_tether.elements": 2,
         "hub.mass": 50.0, "hub.spin_rate": 0.1,
         "deployment.enabled": True, "deployment.initial_length": L0, "deployment.final_length": L1,
+        "initial.state": "unstretched",
         "deployment.speed": SPEED, "deployment.start": START,
         "environment.gravity": False, "environment.thrust": False,
         "output.duration": DURATION, "output.save_interval": 5.0, "output.progress": False,

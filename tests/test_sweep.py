@@ -32,6 +32,7 @@ BASE = {
     "main_tether.count": 3, "main_tether.elements": 2, "main_tether.length": 200.0,
     "aux_tether.elements": 2, "solver.method": "tsit5", "solver.rtol": 1e-7, "solver.atol": 1e-7,
     "output.duration": 2.0, "output.save_interval": 0.5, "output.progress": False,
+    "initial.state": "unstretched",
 }
 VARY = {"attitude.sail_angle_deg": [0.0, 20.0, 40.0], "hub.spin_rate": [0.004, 0.006]}
 SMOOTH = ("hub_omega_b", "thrust_b", "spin_rate", "tension_main", "energy")  # nutation ~1e-8: arccos noise
