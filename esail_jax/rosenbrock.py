@@ -126,7 +126,14 @@ TETHERS = Linearisation(stiffness.factor, stiffness.solve)
 
 
 class RosenbrockW(diffrax.AbstractAdaptiveSolver):
-    """A linearly implicit Rosenbrock-W diffrax solver; ``W`` from ``linearisation`` (default: the tethers')."""
+    """A linearly implicit Rosenbrock-W diffrax solver; ``W`` from ``linearisation`` (default: the tethers').
+
+    The solver state is the rate at the end of the last step (first same as
+    last), recomputed after a jump. It is taken at ``y1`` before the
+    after-step projection onto the hub constraints moves ``y1`` (by ~1e-12
+    relative), so the next step's first stage sees the rate of a point that
+    close to its start: far below any tolerance, and it saves a right-hand side.
+    """
 
     tableau: ClassVar[Tableau]
     linearisation: Linearisation = eqx.field(static=True, default=TETHERS)

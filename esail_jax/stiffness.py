@@ -30,7 +30,7 @@ import jax.numpy as jnp
 
 from . import hub, tether
 from .dynamics import State, ends, main_stiffness
-from .system import chain_forces, nodes, scatter
+from .system import chain_forces, element_masses, nodes, scatter
 
 
 class ChainSolve(eqx.Module):
@@ -173,10 +173,6 @@ def _element_stiffness(chain, chain_d, l0, ea, damping, shift, smooth_width):
     return tether.tangent_stiffness(*ends(chain), *ends(chain_d), l0, ea, damping, shift, smooth_width)
 
 
-def _element_masses(l0, rho, lumped):
-    return jax.vmap(jax.vmap(lambda l: tether.mass_matrix(rho, l, lumped)))(l0)
-
-
 def factor(t, y, system, shift):
     """Factor the step matrix of ``system`` (not deploying) at state ``y`` and ``shift`` = 1/(h gamma) (1/s)."""
     s, p = system.structure, system.params
@@ -186,7 +182,7 @@ def factor(t, y, system, shift):
     sw = system.smooth_width
     l0_main, ea_main = main_stiffness(system)
     stiff_main = _element_stiffness(main, main_d, l0_main, ea_main, p.main_damping, shift, sw)
-    mass_main = _element_masses(system.l0_main, p.main_linear_density, s.main_lumped)
+    mass_main = element_masses(system.l0_main, p.main_linear_density, s.main_lumped)
     g = 4 + m
     main_ends = jnp.zeros((m, 2, g)).at[:, 0, :4].set(system.anchor_coeffs.T)
     main_ends = main_ends.at[jnp.arange(m), 1, 4 + jnp.arange(m)].set(1.0)
@@ -197,7 +193,7 @@ def factor(t, y, system, shift):
     aux_solve, stiff_aux = None, jnp.zeros((3, 3, 0, s.aux_elements))
     if s.aux:
         stiff_aux = _element_stiffness(aux, aux_d, system.l0_aux, system.ea_aux, p.aux_damping, shift, sw)
-        mass_aux = _element_masses(system.l0_aux, p.aux_linear_density, s.aux_lumped)
+        mass_aux = element_masses(system.l0_aux, p.aux_linear_density, s.aux_lumped)
         ring = 4 + jnp.arange(m)
         aux_ends = jnp.zeros((m, 2, g)).at[jnp.arange(m), 0, ring].set(1.0)
         aux_ends = aux_ends.at[jnp.arange(m), 1, jnp.roll(ring, -1)].add(1.0)

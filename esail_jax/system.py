@@ -256,9 +256,14 @@ def chain_forces(fa, fb):
     return jnp.concatenate([fa, pad], axis=2) + jnp.concatenate([pad, fb], axis=2)
 
 
+def element_masses(l0, rho, lumped):
+    """Element mass matrices (t, e, 2, 2) kg of one tether kind from rest lengths ``l0`` (t, e) m."""
+    return jax.vmap(jax.vmap(lambda l: tether.mass_matrix(rho, l, lumped)))(l0)
+
+
 def _chain_mass_action(x, l0, rho, lumped):
     """``M_chain @ x`` for one tether kind: x (k, t, e+1), l0 (t, e)."""
-    me = jax.vmap(jax.vmap(lambda l: tether.mass_matrix(rho, l, lumped)))(l0)  # (t, e, 2, 2)
+    me = element_masses(l0, rho, lumped)
     xa, xb = x[:, :, :-1], x[:, :, 1:]
     fa = me[None, :, :, 0, 0] * xa + me[None, :, :, 0, 1] * xb
     fb = me[None, :, :, 1, 0] * xa + me[None, :, :, 1, 1] * xb
