@@ -108,9 +108,9 @@ class TuneResult:
     values: np.ndarray
     objective: str
     optimizer: str
+    slack_crossings: np.ndarray
+    first_slack_crossing: np.ndarray
     interrupted: str | None = None
-    slack_crossings: np.ndarray | None = None
-    first_slack_crossing: np.ndarray | None = None
 
     @property
     def best_params(self) -> dict:
@@ -143,11 +143,9 @@ class TuneResult:
         )
         _atomic_write(toml_path, header + self.config.to_toml())
         rows = [["step", "loss", "slack_crossings", "first_slack_crossing", *self.keys]]
-        n = len(self.history)
-        counts = self.slack_crossings if self.slack_crossings is not None else np.zeros(n, int)
-        firsts = self.first_slack_crossing if self.first_slack_crossing is not None else np.full(n, np.inf)
-        for i, (loss, vals) in enumerate(zip(self.history, self.values)):
-            rows.append([str(i), repr(float(loss)), str(int(counts[i])), repr(float(firsts[i])),
+        for i, (loss, count, first, vals) in enumerate(
+                zip(self.history, self.slack_crossings, self.first_slack_crossing, self.values)):
+            rows.append([str(i), repr(float(loss)), str(int(count)), repr(float(first)),
                          *(repr(float(v)) for v in vals)])
         _atomic_write(history_path, "".join(",".join(r) + "\n" for r in rows))
         return toml_path, history_path

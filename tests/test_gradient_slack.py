@@ -68,7 +68,9 @@ def derivatives(start):
         for sign in (1.0, -1.0):
             rows.append({**v0, k: v0[k] * (1.0 + sign * H_REL)})
             tangents.append({j: 0.0 for j in KEYS})
-    stack = lambda dicts: {k: jnp.asarray([d[k] for d in dicts]) for k in KEYS}
+    def stack(dicts):
+        return {k: jnp.asarray([d[k] for d in dicts]) for k in KEYS}
+
     value, tangent, (count, first) = _batched(f, stack(rows), stack(tangents))
     n = len(KEYS)
     ad = np.asarray(tangent[:n])
