@@ -155,6 +155,7 @@ def growth_flux(chain_d, rate_a, rate_b, rho, lumped):
     return chain_forces(fa, fb)
 
 
+@jax.jit
 def evaluate(t, state, system):
     """All forces, the constraint solve and the accelerations at time ``t`` (s)."""
     system = system.at(t)
@@ -275,6 +276,7 @@ def vector_field(t, state, system):
     return State(state.qd, evaluate(t, state, system).accel)
 
 
+@jax.jit
 def project(state, system, t=0.0):
     """Project a state back onto the hub constraints (mass-weighted, one Newton step each).
 

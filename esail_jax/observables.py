@@ -5,6 +5,7 @@ quantities in the hub frame ``ObXbYbZb``); :mod:`esail_jax.variables`
 (``DIMS``, ``UNITS``, ``DESCRIPTIONS``) describes them for the result file.
 """
 
+import jax
 import jax.numpy as jnp
 
 from . import environment, hub, tether
@@ -105,6 +106,7 @@ def sail_masses(system):
     return m_main, m_aux
 
 
+@jax.jit
 def observe(t, state, system):
     """All observables at time ``t`` (s) for ``state``: a dict of arrays (see :data:`esail_jax.variables.DIMS`)."""
     ev = evaluate(t, state, system)
