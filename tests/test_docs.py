@@ -108,3 +108,31 @@ def test_hand_written_pages_exist_and_readme_links_docs():
     assert "esail plot" in readme
     for target in re.findall(r"\]\(([\w./-]+\.md)(?:#[\w-]+)?\)", (DOCS / "README.md").read_text() + model):
         assert (DOCS / target).exists(), target
+
+
+def _conclusions():
+    """examples/paper_conclusions.py as a module (the script that writes docs/conclusions.md)."""
+    import importlib.util
+    import sys
+
+    sys.path.insert(0, str(REPO / "examples"))
+    spec = importlib.util.spec_from_file_location("paper_conclusions", REPO / "examples" / "paper_conclusions.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_conclusions_page_is_what_the_script_renders_from_its_numbers():
+    pc = _conclusions()
+    text = (DOCS / "conclusions.md").read_text(encoding="utf-8")
+    assert text == pc.render(pc.numbers_in(text)), (
+        "docs/conclusions.md is stale: python examples/paper_conclusions.py --render-only")
+
+
+def test_conclusions_page_numbers_come_from_todays_example_cases():
+    """Every case's resolved config (example file + defaults) is the one the page's numbers were run with."""
+    pc = _conclusions()
+    recorded = pc.numbers_in((DOCS / "conclusions.md").read_text(encoding="utf-8"))["fingerprints"]
+    changed = sorted(k for k, v in pc.fingerprints().items() if recorded.get(k) != v)
+    assert not changed, (f"the configurations of {changed} changed since docs/conclusions.md was made: "
+                         "rerun python examples/paper_conclusions.py")
