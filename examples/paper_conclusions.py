@@ -169,17 +169,19 @@ def paper_numbers(r):
 
 def control_numbers(r):
     """Section 3.4: per case, the time to be within 1 % of the gap to w_des (h, NaN if never) and more."""
+    import reproduce_control as rc
+
     out = {}
     for name, ds in r.items():
         cfg = case_config(name)
         t, w = ds.time.values, ds.spin_rate.values
         w_des, w0 = cfg.control.desired_spin_rate, cfg.hub.spin_rate
-        inside = np.abs(w_des - w) <= 0.01 * (w_des - w0)
+        first, _ = rc.first_time_within(t, w, w_des, w_des - w0, 0.01)
         out[name] = {
             **run_info(ds),
             "length": float(cfg.main_tether.length),
             "gain_hub": float(cfg.control.gain_hub),
-            "within_1pct_h": float(t[np.argmax(inside)] / 3600.0) if inside.any() else float("nan"),
+            "within_1pct_h": float(first / 3600.0),
             "gap_closed": float((w[-1] - w0) / (w_des - w0)),
             "min_tension_main": float(ds.tension_main.min()),
             "min_tension_aux": float(ds.tension_aux.min()) if ds.sizes["aux"] else float("nan"),
