@@ -12,7 +12,8 @@ import jax.numpy as jnp
 
 from . import environment, hub, tether
 from .constants import MU_SUN
-from .system import _chain_mass_action, chain_forces, mass_solve, nodes, scatter
+from .smallops import small_matmul
+from .system import _chain_mass_action, chain_forces, element_mass_action, mass_solve, nodes, scatter
 
 
 class State(eqx.Module):
@@ -90,15 +91,15 @@ class Evaluation(eqx.Module):
     multipliers: jax.Array  # (6,) hub constraint multipliers
 
 
-def _tidal_nodes(chain, l0, rho, tidal):
-    """Consistent nodal gravity (3, t, e+1) on a chain in the linear tidal field ``tidal`` (3, 3).
+def _tidal_loads(chain, l0, rho, tidal):
+    """Consistent gravity on a chain in the linear tidal field ``tidal`` (3, 3), per element end ``(fa, fb)`` (3, t, e).
 
     ``g(ref + x) - g(ref) = G x + O(|x|^2 / R^4)``: over a 10 km sail 100 km
     from the reference the neglected term is ~1e-15 m/s^2. The integral of
     ``N^T rho G x`` over linear elements is the consistent mass action on
     ``G x``: the load is integrated exactly, whichever mass matrix is used.
     """
-    return _chain_mass_action(jnp.einsum("ij,jte->ite", tidal, chain), l0, rho, False)
+    return element_mass_action(sum(tidal[:, j, None, None] * chain[j] for j in range(3)), l0, rho, False)
 
 
 def tidal_tensor(ref, mu):
@@ -108,8 +109,8 @@ def tidal_tensor(ref, mu):
     return -mu / (r2 * jnp.sqrt(r2)) * (jnp.eye(3) - 3.0 * jnp.outer(rhat, rhat))
 
 
-def _thrust_nodes(main, sun_pos, p):
-    """Consistent nodal thrust (3, m, Ne+1) on the charged main tethers (27)-(28).
+def _thrust_loads(main, sun_pos, p):
+    """Consistent thrust on the charged main tethers (27)-(28), per element end (3, m, Ne), the same at both.
 
     Plasma density, temperature and the (radial) wind direction are taken at
     the hub CM ``sun_pos``: across a 10 km sail at 1 au they vary by ~1e-7
@@ -127,8 +128,7 @@ def _thrust_nodes(main, sun_pos, p):
     f = environment.thrust_per_length(
         tangent, wind, density, temp, p.voltage, p.main_radius, p.thrust_coefficient
     )
-    half = 0.5 * p.thrust * f * length
-    return chain_forces(half, half)
+    return 0.5 * p.thrust * f * length
 
 
 def main_stiffness(system):
@@ -140,7 +140,7 @@ def main_stiffness(system):
 
 
 def growth_flux(chain_d, rate_a, rate_b, rho, lumped):
-    """Momentum brought by tether leaving a reel into growing elements (3, t, e+1) N.
+    """Momentum brought by tether leaving a reel into growing elements, per element end ``(fa, fb)`` (3, t, e) N.
 
     An element's rest length grows by ``rate_a`` (m/s) of material joining at
     its first end with that end's velocity and ``rate_b`` at its second end:
@@ -152,7 +152,7 @@ def growth_flux(chain_d, rate_a, rate_b, rho, lumped):
     mdot = rho * (rate_a + rate_b)
     fa = rho * rate_a * va - mdot * (k[0, 0] * va + k[0, 1] * vb)
     fb = rho * rate_b * vb - mdot * (k[1, 0] * va + k[1, 1] * vb)
-    return chain_forces(fa, fb)
+    return fa, fb
 
 
 @jax.jit
@@ -177,35 +177,40 @@ def evaluate(t, state, system):
         sw = system.smooth_width
         l0_main, ea_main = main_stiffness(system)
         args = (*ends(main), *ends(main_d), l0_main, ea_main, p.main_damping, sw)
-        f_main = chain_forces(*tether.internal_forces(*args))
+        main_a, main_b = tether.internal_forces(*args)
         tension_main = tether.tension(*args)
         if s.aux:
             args = (*ends(aux), *ends(aux_d), system.l0_aux, system.ea_aux, p.aux_damping, sw)
-            f_aux = chain_forces(*tether.internal_forces(*args))
+            aux_a, aux_b = tether.internal_forces(*args)
             tension_aux = tether.tension(*args)
         else:
-            f_aux = jnp.zeros_like(aux)
             tension_aux = jnp.zeros((0, s.aux_elements))
 
-    with jax.named_scope("environment"):
+    with jax.named_scope("environment"):  # element loads are summed, then gathered to nodes once
         g_hub = p.gravity * p.hub_mass * environment.relative_gravity(ref_pos, ph[:, 0], MU_SUN)
         tau_gg = p.gravity * hub.gravity_gradient_torque(ref_pos + ph[:, 0], frame, system.inertia_b, MU_SUN)
         f_hub = hub.torque_force(tau_gg, ph).at[:, 0].add(g_hub)
         tidal = p.gravity * tidal_tensor(ref_pos, MU_SUN)
-        f_main = f_main + _tidal_nodes(main, system.l0_main, p.main_linear_density, tidal)
-        g_ru = environment.relative_gravity(ref_pos, main[:, :, -1], MU_SUN)
-        f_main = f_main.at[:, :, -1].add(p.gravity * system.ru_mass * g_ru)
+        thrust_half = _thrust_loads(main, ref_pos + ph[:, 0], p)
+        thrust_nodes = chain_forces(thrust_half, thrust_half)
+        tidal_a, tidal_b = _tidal_loads(main, system.l0_main, p.main_linear_density, tidal)
+        main_a, main_b = main_a + tidal_a + thrust_half, main_b + tidal_b + thrust_half
+        if s.aux:
+            tidal_a, tidal_b = _tidal_loads(aux, system.l0_aux, p.aux_linear_density, tidal)
+            aux_a, aux_b = aux_a + tidal_a, aux_b + tidal_b
         if s.deployment:
             g_reel = environment.relative_gravity(ref_pos, main[:, :, 0], MU_SUN)
-            f_hub = f_hub + (p.gravity * system.reel_mass * g_reel) @ system.anchor_coeffs.T
-            f_main = f_main + growth_flux(main_d, system.l0_main_rate, 0.0, p.main_linear_density, s.main_lumped)
+            f_hub = f_hub + small_matmul(p.gravity * system.reel_mass * g_reel, system.anchor_coeffs.T)
+            grow_a, grow_b = growth_flux(main_d, system.l0_main_rate, 0.0, p.main_linear_density, s.main_lumped)
+            main_a, main_b = main_a + grow_a, main_b + grow_b
             if s.aux:
                 rate_a = system.aux_rate_a
-                f_aux = f_aux + growth_flux(aux_d, rate_a, system.l0_aux_rate - rate_a, p.aux_linear_density, s.aux_lumped)
-        if s.aux:
-            f_aux = f_aux + _tidal_nodes(aux, system.l0_aux, p.aux_linear_density, tidal)
-        thrust_nodes = _thrust_nodes(main, ref_pos + ph[:, 0], p)
-        f_main = f_main + thrust_nodes
+                grow_a, grow_b = growth_flux(aux_d, rate_a, system.l0_aux_rate - rate_a, p.aux_linear_density,
+                                             s.aux_lumped)
+                aux_a, aux_b = aux_a + grow_a, aux_b + grow_b
+        g_ru = environment.relative_gravity(ref_pos, main[:, :, -1], MU_SUN)
+        f_main = chain_forces(main_a, main_b).at[:, :, -1].add(p.gravity * system.ru_mass * g_ru)
+        f_aux = chain_forces(aux_a, aux_b) if s.aux else jnp.zeros_like(aux)
 
     with jax.named_scope("control"):
         active = jnp.where((t >= p.control_start) & (t < p.control_stop), 1.0, 0.0)
@@ -226,16 +231,16 @@ def evaluate(t, state, system):
         force = scatter(f_hub, f_main, f_aux, s, system.anchor_coeffs, deployed)
         a0 = mass_solve(system, force)
         jac = hub.constraint_jacobian(ph)
-        schur = jnp.einsum("kai,ab,lbi->kl", jac, system.mass_inv_hub[:, :4], jac)
+        schur = hub.constraint_schur(jac, system.mass_inv_hub[:, :4])
         beta = p.constraint_stabilization
         rhs = (
-            jnp.einsum("kai,ia->k", jac, a0[:, :4])
+            hub.jacobian_action(jac, a0[:, :4])
             + hub.constraint_curvature(phd)
             + 2.0 * beta * hub.constraint_rate(ph, phd)
             + beta**2 * hub.constraints(ph, system.d)
         )
         lam = jnp.linalg.solve(schur, rhs)
-        accel = a0 - jnp.einsum("kai,k->ia", jac, lam) @ system.mass_inv_hub
+        accel = a0 - small_matmul(hub.jacobian_transpose_action(jac, lam), system.mass_inv_hub)
         if s.deployment:  # reeled nodes stay put (their coordinates are unused)
             m, ne = s.count, s.main_elements
             keep = jnp.tile(system.node_active[1:], m)

@@ -11,6 +11,7 @@ matrix (7) exact; the constraints use the same ``d``.
 import jax.numpy as jnp
 
 from . import precision  # noqa: F401  (float64 on)
+from .smallops import small_matmul
 
 
 def natural_coefficients(x, y, z, d):
@@ -43,11 +44,14 @@ def frame(p, d):
     return jnp.stack([(p[:, 1] - p[:, 0]) / d, p[:, 2], p[:, 3]], axis=1)
 
 
+def _pair_products(e, u, v):
+    """``[e.e, u.u, v.v, e.u, e.v, u.v]`` (6,) of three vectors (3,), in one reduction."""
+    return jnp.sum(jnp.stack([e, u, v, e, e, u]) * jnp.stack([e, u, v, u, v, v]), axis=1)
+
+
 def constraints(p, d):
     """The six rigid-body constraints (21) (6,), zero on a rigid hub."""
-    e = p[:, 1] - p[:, 0]
-    u, v = p[:, 2], p[:, 3]
-    return jnp.stack([e @ e - d**2, u @ u - 1.0, v @ v - 1.0, e @ u, e @ v, u @ v])
+    return _pair_products(p[:, 1] - p[:, 0], p[:, 2], p[:, 3]) - jnp.stack([d**2, 1.0, 1.0, 0.0, 0.0, 0.0])
 
 
 def constraint_jacobian(p):
@@ -69,16 +73,30 @@ def constraint_jacobian(p):
     return jnp.stack([jnp.stack(r) for r in rows])
 
 
+def jacobian_action(jac, x):
+    """``Phi_q x`` (6,) for hub columns ``x`` (3, 4) and the Jacobian ``jac`` (6, 4, 3)."""
+    return jnp.sum(jac * x.T[None], axis=(1, 2))
+
+
+def jacobian_transpose_action(jac, lam):
+    """``Phi_q^T lam`` as hub columns (3, 4) for multipliers ``lam`` (6,)."""
+    return jnp.sum(jac * lam[:, None, None], axis=0).T
+
+
+def constraint_schur(jac, minv_hub):
+    """Schur complement ``Phi_q M^-1 Phi_q^T`` (6, 6) from the hub block ``minv_hub`` (4, 4) of ``M^-1``."""
+    mj = jnp.sum(minv_hub[None, :, :, None] * jac[:, None, :, :], axis=2)  # (6, 4, 3)
+    return jnp.sum(jac[:, None] * mj[None], axis=(2, 3))
+
+
 def constraint_rate(p, pd):
     """``Phi_q p'`` (6,): the velocity-level constraint residual."""
-    return jnp.einsum("kai,ia->k", constraint_jacobian(p), pd)
+    return jacobian_action(constraint_jacobian(p), pd)
 
 
 def constraint_curvature(pd):
     """``(d/dt Phi_q) p'`` (6,): the velocity-squared terms of the acceleration constraint."""
-    ed = pd[:, 1] - pd[:, 0]
-    ud, vd = pd[:, 2], pd[:, 3]
-    return 2.0 * jnp.stack([ed @ ed, ud @ ud, vd @ vd, ed @ ud, ed @ vd, ud @ vd])
+    return 2.0 * _pair_products(pd[:, 1] - pd[:, 0], pd[:, 2], pd[:, 3])
 
 
 def angular_velocity(p, pd, d):
@@ -112,9 +130,9 @@ def gravity_gradient_torque(r_sun, a, inertia_b, mu):
     ``3 mu / |R|^5  R x (J R)`` with ``R`` (3,) the Sun->CM vector (m),
     ``a`` the body->inertial rotation and ``inertia_b`` the body inertia.
     """
-    j = a @ inertia_b @ a.T
+    j = small_matmul(small_matmul(a, inertia_b), a.T)
     r2 = r_sun @ r_sun
-    return 3.0 * mu / (r2 * r2 * jnp.sqrt(r2)) * jnp.cross(r_sun, j @ r_sun)
+    return 3.0 * mu / (r2 * r2 * jnp.sqrt(r2)) * jnp.cross(r_sun, jnp.sum(j * r_sun, axis=1))
 
 
 def gravity_gradient_potential(r_sun, a, inertia_b, mu):

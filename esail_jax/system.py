@@ -25,6 +25,7 @@ import jax
 import jax.numpy as jnp
 
 from . import config, hub, precision, tether  # noqa: F401  (precision: float64 on)
+from .smallops import small_matmul
 
 
 @dataclasses.dataclass(frozen=True)
@@ -212,7 +213,7 @@ def nodes(q, structure, anchor_coeffs, active=None):
     m, ne, na = s.count, s.main_elements, s.aux_elements
     k = q.shape[0]
     p = q[:, :4]
-    anchors = p @ anchor_coeffs
+    anchors = small_matmul(p, anchor_coeffs)
     free = q[:, 4 : 4 + m * ne].reshape(k, m, ne)
     if active is not None:
         free = jnp.where(active[1:] > 0, free, anchors[:, :, None])
@@ -240,7 +241,7 @@ def scatter(f_hub, f_main, f_aux, structure, anchor_coeffs, active=None):
     else:
         at_anchor = f_main[:, :, 0] + jnp.sum(f_main[:, :, 1:] * (1.0 - active[1:]), axis=2)
         main_free = f_main[:, :, 1:] * active[1:]
-    hub_part = f_hub + at_anchor @ anchor_coeffs.T
+    hub_part = f_hub + small_matmul(at_anchor, anchor_coeffs.T)
     if not s.aux:
         return jnp.concatenate([hub_part, main_free.reshape(k, -1)], axis=1)
     tips = f_aux[:, :, 0] + jnp.roll(f_aux[:, :, -1], 1, axis=1)
@@ -261,13 +262,18 @@ def element_masses(l0, rho, lumped):
     return jax.vmap(jax.vmap(lambda l: tether.mass_matrix(rho, l, lumped)))(l0)
 
 
-def _chain_mass_action(x, l0, rho, lumped):
-    """``M_chain @ x`` for one tether kind: x (k, t, e+1), l0 (t, e)."""
+def element_mass_action(x, l0, rho, lumped):
+    """Each element's ``M_e @ x`` at its two ends, ``(fa, fb)`` (k, t, e), for a chain x (k, t, e+1), l0 (t, e)."""
     me = element_masses(l0, rho, lumped)
     xa, xb = x[:, :, :-1], x[:, :, 1:]
     fa = me[None, :, :, 0, 0] * xa + me[None, :, :, 0, 1] * xb
     fb = me[None, :, :, 1, 0] * xa + me[None, :, :, 1, 1] * xb
-    return chain_forces(fa, fb)
+    return fa, fb
+
+
+def _chain_mass_action(x, l0, rho, lumped):
+    """``M_chain @ x`` (k, t, e+1) for one tether kind: x (k, t, e+1), l0 (t, e)."""
+    return chain_forces(*element_mass_action(x, l0, rho, lumped))
 
 
 class MassParts(eqx.Module):
