@@ -6,8 +6,10 @@ thrust on) over ``--duration`` s from ``--start``, one row per method and
 tolerance (``--methods``), side by side in one run: compile time, wall
 time, accepted and rejected steps, ms per step, simulated seconds per wall
 second, peak memory (RSS), and the accuracy against a Dopri8 reference at
-``--reference-rtol``: the largest error of each saved series (spin rates,
-mean coning, nutation, tensions, thrust) as a fraction of its swing. Then
+``--reference-rtol`` (the accuracy contract of docs/performance.md): the
+largest error of each saved series (spin rates, mean coning, nutation,
+tensions, thrust) over the first 600 s as a fraction of its swing there,
+and, for longer runs, the relative error of each series' mean. Then
 the cost of one right-hand side and of one Rosenbrock-W step matrix (factor
 and four stage solves); then the cost of one fixed Dopri8 step against
 elements per main tether (5-40) and tether count (4, 12, 24), each the
@@ -25,11 +27,10 @@ import statistics
 import time
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 import esail_jax as es
-from esail_jax import initial, stiffness
+from esail_jax import initial, integrate, stiffness
 from esail_jax.dynamics import vector_field
 from esail_jax.model import model_from_config
 from esail_jax.simulate import solve
@@ -63,12 +64,22 @@ def timed_solve(cfg):
     return t1 - t0, t2 - t1, sol
 
 
-def errors(obs, ref):
-    """Largest error of each series as a fraction of the reference's swing."""
+def errors(obs, ref, times=None, window=None):
+    """Largest error of each series as a fraction of the reference's swing, over ``t <= window`` s if given."""
+    keep = slice(None) if window is None else np.asarray(times) <= window
     out = {}
     for name in SERIES:
-        a, b = np.asarray(obs[name]), np.asarray(ref[name])
+        a, b = np.asarray(obs[name])[keep], np.asarray(ref[name])[keep]
         out[name] = float(np.abs(a - b).max() / max(np.ptp(b, axis=0).max(), 1e-300))
+    return out
+
+
+def mean_errors(obs, ref):
+    """Relative error of each series' mean over the run (the largest over its columns)."""
+    out = {}
+    for name in SERIES:
+        a, b = np.asarray(obs[name]).mean(axis=0), np.asarray(ref[name]).mean(axis=0)
+        out[name] = float(np.max(np.abs(a - b) / np.maximum(np.abs(b), 1e-300)))
     return out
 
 
@@ -143,7 +154,8 @@ def main():
         f"## paper case: 12 main + 12 aux tethers, {args.elements} elements, alpha 30 deg, Type II, thrust on, "
         f"{args.start} start, {args.duration:g} s",
         f"{'method':>9} {'rtol':>6} {'compile s':>9} {'wall s':>8} {'steps':>8} {'rejected':>8} {'ms/step':>8} "
-        f"{'sim s/wall s':>12} {'RSS MiB':>8}  max error / swing ({', '.join(SERIES)})",
+        f"{'sim s/wall s':>12} {'RSS MiB':>8}  max error / swing over 600 s; relative error of the run's means "
+        f"({', '.join(SERIES)})",
     ]
     ref = None
     if args.reference_rtol > 0:
@@ -151,6 +163,7 @@ def main():
                                                           "solver.atol": args.reference_rtol})
         _, ref_s, sol = timed_solve(cfg)
         ref = sol.observables
+        saved = integrate.save_times(args.duration, min(10.0, args.duration))
         lines.append(f"reference: dopri8 at rtol {args.reference_rtol:g}: {ref_s:.1f} s, {int(sol.stats['num_steps'])} steps")
         print(lines[-1], flush=True)
     for item in args.methods.split(","):
@@ -160,7 +173,11 @@ def main():
         compile_s, run_s, sol = timed_solve(cfg)
         steps, rejected = int(sol.stats["num_steps"]), int(sol.stats["num_rejected_steps"])
         peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-        acc = " ".join(f"{e:.1e}" for e in errors(sol.observables, ref).values()) if ref is not None else "-"
+        acc = "-"
+        if ref is not None:
+            acc = " ".join(f"{e:.1e}" for e in errors(sol.observables, ref, saved, 600.0).values())
+            if args.duration > 600.0:
+                acc += "; means: " + " ".join(f"{e:.1e}" for e in mean_errors(sol.observables, ref).values())
         lines.append(f"{method:>9} {float(rtol):>6.0e} {compile_s:>9.1f} {run_s:>8.1f} {steps:>8d} {rejected:>8d} "
                      f"{run_s / steps * 1e3:>8.2f} {args.duration / run_s:>12.1f} {peak:>8.0f}  {acc}")
         print(lines[-1], flush=True)
