@@ -296,9 +296,8 @@ def project(state, system, t=0.0):
 
     def correction(p, residual):
         jac = hub.constraint_jacobian(p)
-        schur = jnp.einsum("kai,ab,lbi->kl", jac, minv_hh, jac)
-        lam = jnp.linalg.solve(schur, residual)
-        return jnp.einsum("kai,k->ia", jac, lam) @ system.mass_inv_hub
+        lam = jnp.linalg.solve(hub.constraint_schur(jac, minv_hh), residual)
+        return small_matmul(hub.jacobian_transpose_action(jac, lam), system.mass_inv_hub)
 
     q = q - correction(q[:, :4], hub.constraints(q[:, :4], system.d))
     qd = qd - correction(q[:, :4], hub.constraint_rate(q[:, :4], qd[:, :4]))
