@@ -99,7 +99,7 @@ def _tidal_loads(chain, l0, rho, tidal):
     ``N^T rho G x`` over linear elements is the consistent mass action on
     ``G x``: the load is integrated exactly, whichever mass matrix is used.
     """
-    return element_mass_action(sum(tidal[:, j, None, None] * chain[j] for j in range(3)), l0, rho, False)
+    return element_mass_action(small_matmul(tidal, chain), l0, rho, False)
 
 
 def tidal_tensor(ref, mu):

@@ -11,5 +11,6 @@ from . import precision  # noqa: F401  (float64 on)
 
 
 def small_matmul(a, b):
-    """``a @ b`` (i, j) for ``a`` (i, k), ``b`` (k, j) with a short inner dimension k, as k broadcast products."""
-    return sum(a[:, k, None] * b[k] for k in range(a.shape[1]))
+    """``a @ b`` (i, ...) for ``a`` (i, k), ``b`` (k, ...) with a short inner dimension k, as k broadcast products."""
+    column = (slice(None),) + (None,) * (b.ndim - 1)
+    return sum(a[:, k][column] * b[k] for k in range(a.shape[1]))

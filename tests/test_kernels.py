@@ -16,6 +16,7 @@ import pytest
 
 from esail_jax import dynamics, environment, hub, initial, system, tether
 from esail_jax.constants import AU, ELEMENTARY_CHARGE, MU_SUN, PROTON_MASS, VACUUM_PERMITTIVITY
+from esail_jax.smallops import small_matmul
 from esail_jax.system import Params, Structure
 
 EPS = np.finfo(np.float64).eps  # 2.2e-16
@@ -260,6 +261,26 @@ def test_hub_constraint_jacobian_matches_autodiff(seed):
         assert jac.shape == (6, 4, 3)
         # the Jacobian is linear in q with integer coefficients: round-off only
         np.testing.assert_allclose(np.asarray(jac), np.asarray(jac_ad), rtol=0, atol=1e-13)
+
+
+def test_hub_jacobian_products_equal_the_dense_ones():
+    """The broadcast forms of ``Phi_q x``, ``Phi_q^T lam``, ``Phi_q M^-1 Phi_q^T`` and ``small_matmul``
+    equal the dense matrix products (O(1) numbers, sums of at most 12 terms: 1e-13)."""
+    rng = np.random.default_rng(350)
+    q, x = jnp.asarray(rng.normal(size=(3, 4))), jnp.asarray(rng.normal(size=(3, 4)))
+    lam, a = jnp.asarray(rng.normal(size=6)), rng.normal(size=(4, 4))
+    minv = jnp.asarray(a @ a.T)
+    jac = hub.constraint_jacobian(q)
+    dense = np.asarray(jac).reshape(6, 12)  # columns (a, i)
+    kron = np.kron(np.asarray(minv), np.eye(3))
+    np.testing.assert_allclose(hub.jacobian_action(jac, x), dense @ np.asarray(x).T.ravel(), rtol=0, atol=1e-13)
+    np.testing.assert_allclose(np.asarray(hub.jacobian_transpose_action(jac, lam)).T.ravel(),
+                               dense.T @ np.asarray(lam), rtol=0, atol=1e-13)
+    np.testing.assert_allclose(hub.constraint_schur(jac, minv), dense @ kron @ dense.T, rtol=0, atol=1e-12)
+    b2, b3 = rng.normal(size=(4, 5)), rng.normal(size=(4, 6, 7))
+    np.testing.assert_allclose(small_matmul(np.asarray(x), b2), np.asarray(x) @ b2, rtol=0, atol=1e-13)
+    np.testing.assert_allclose(small_matmul(np.asarray(x), b3), np.einsum("ik,kte->ite", np.asarray(x), b3),
+                               rtol=0, atol=1e-13)
 
 
 @pytest.mark.parametrize("seed", [0, 1])
