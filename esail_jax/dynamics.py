@@ -236,7 +236,7 @@ def evaluate(t, state, system):
         rhs = (
             hub.jacobian_action(jac, a0[:, :4])
             + hub.constraint_curvature(phd)
-            + 2.0 * beta * hub.constraint_rate(ph, phd)
+            + 2.0 * beta * hub.jacobian_action(jac, phd)
             + beta**2 * hub.constraints(ph, system.d)
         )
         lam = jnp.linalg.solve(schur, rhs)
