@@ -49,7 +49,11 @@ def _resolve_config(path: str | None, overrides: list[str]) -> Config:
             cfg = load_config(path)
         except OSError as err:
             raise UsageError(f"cannot read config '{path}': {err.strerror or err}") from None
-    return cfg.with_overrides(overrides)
+    cfg = cfg.with_overrides(overrides)
+    from esail_jax import solar_wind
+
+    solar_wind.table(cfg)  # a wind series file is read and checked before anything compiles
+    return cfg
 
 
 def _report_warnings(cfg: Config) -> None:

@@ -149,7 +149,8 @@ SECTION_DOCS: Mapping[str, str] = MappingProxyType(
         "remote_unit": "The point-mass remote units at the main tether tips.",
         "attitude": "Initial sail angle and the position of the spin plane on the hub.",
         "environment": "The Sun's gravity and the solar wind.",
-        "control": "Spin-rate control by hub torque and remote-unit thrusters.",
+        "control": "Spin-rate control by hub torque and remote-unit thrusters, and hub nutation damping.",
+        "voltage_control": "Attitude control by the main tethers' voltages, modulated with their spin phase.",
         "deployment": "Reeling the main tethers out from the hub.",
         "initial": "The initial state.",
         "solver": "Time integration and constraint handling.",
@@ -208,6 +209,15 @@ _SCHEMA: dict[str, dict[str, Key]] = {
         "gravity": _b(True, "Whether solar gravity acts.", param="gravity"),
         "thrust": _b(True, "Whether the solar wind thrust acts on the main tethers.", param="thrust"),
         "temperature_scaling": _b(False, "Whether the electron temperature scales as r^(-1/3).", param="temperature_scaling"),
+        "wind_model": _s("constant", "Solar wind in time: the constant keys above, a time series file (wind_file), or a seeded log-normal synthetic series whose means are the keys above.", ("constant", "series", "synthetic"), structural=True),
+        "wind_file": Key(None, str, "-", "Wind time series (CSV or NetCDF) for wind_model = 'series': columns time, speed, density (at 1 au), temperature with units; path relative to the working directory.", optional=True),
+        "wind_seed": _i(0, "1", "Seed of the synthetic wind series (numpy PCG64): the same seed gives the same wind.", lo=0, hi=2**63 - 1),
+        "wind_speed_sigma": _f(0.2, "1", "Synthetic wind: standard deviation of ln(speed).", lo=0.0, hi=3.0, param="wind_speed_sigma"),
+        "wind_density_sigma": _f(0.5, "1", "Synthetic wind: standard deviation of ln(density).", lo=0.0, hi=3.0, param="wind_density_sigma"),
+        "wind_temperature_sigma": _f(0.4, "1", "Synthetic wind: standard deviation of ln(temperature).", lo=0.0, hi=3.0, param="wind_temperature_sigma"),
+        "wind_correlation_time": _f(21600.0, "s", "Synthetic wind: correlation time of the Ornstein-Uhlenbeck log-fluctuations.", **_POS),
+        "wind_sample_interval": _f(600.0, "s", "Synthetic wind: interval of the generated samples (interpolated between; nothing faster is represented).", **_POS, structural=True),
+        "wind_angle_deg": _f(0.0, "deg", "Flow direction turned from radial about Zs, towards +Ys when positive (aberration at 1 au: about -4 deg).", lo=-90.0, hi=90.0, param="wind_angle", factor=_DEG),
     },
     "control": {
         "mode": _s("none", "Which actuators control the spin rate.", ("none", "hub", "hub+remote"), structural=True),
@@ -219,6 +229,16 @@ _SCHEMA: dict[str, dict[str, Key]] = {
         "saturation": _s("clip", "Saturation law: hard clip or a smooth variant.", ("clip", "smooth"), structural=True),
         "start": _f(0.0, "s", "Time the control switches on.", **_NONNEG, param="control_start", differentiable=False),
         "stop": _f(None, "s", "Time the control switches off; unset: the end of the run.", optional=True, **_NONNEG, param="control_stop", differentiable=False),
+        "nutation_damping": _b(False, "Whether the hub damps its nutation: a torque -gain_nutation x (transverse hub angular velocity), saturated at max_nutation_torque.", structural=True),
+        "gain_nutation": _f(0.0, "N m s", "Nutation damping gain.", **_NONNEG, param="gain_nutation"),
+        "max_nutation_torque": _f(0.01, "N m", "Saturation of the nutation damping torque (its magnitude).", **_POS, param="max_nutation_torque"),
+    },
+    "voltage_control": {
+        "mode": _s("constant", "Each main tether at main_tether.voltage, or its thrust modulated with its spin phase to hold the commanded sail angle (Toivanen & Janhunen 2013).", ("constant", "sail_angle"), structural=True),
+        "sail_angle_deg": _f(None, "deg", "Commanded sail angle (between the spin axis and the Sun line); unset: |attitude.sail_angle_deg|.", optional=True, lo=0.0, hi=180.0, param="commanded_sail_angle", factor=_DEG),
+        "gain": _f(10.0, "1/rad", "Modulation per radian of sail-angle error, as a fraction of the margin (saturates at 1).", **_NONNEG, param="voltage_gain"),
+        "margin": _f(0.2, "1", "Thrust margin: each tether's nominal thrust is (1 - margin) of its full-voltage thrust, modulated by +-margin.", lo=0.0, hi=0.5, param="thrust_margin"),
+        "max_voltage": _f(None, "V", "Highest voltage a tether may be given; unset: main_tether.voltage.", optional=True, **_POS, param="max_voltage"),
     },
     "deployment": {
         "enabled": _b(False, "Whether the main tethers are reeled out during the run.", structural=True),
@@ -488,6 +508,16 @@ def _deploy_window(v):
             f"deployment.start = {dep['start']!r} with output.duration = {out['duration']!r}: "
             "the deployment starts after the run ends (deployment.start must be < output.duration)"
         )
+    return None
+
+
+@_rule("environment.wind_model", "environment.wind_file",
+       doc="wind_model = 'series' needs environment.wind_file.")
+def _wind_file(v):
+    env = v["environment"]
+    if env["wind_model"] == "series" and env["wind_file"] is None:
+        return ("environment.wind_model = 'series' with environment.wind_file unset: name the time series "
+                "file (CSV or NetCDF with columns time, speed, density, temperature)")
     return None
 
 
@@ -775,6 +805,17 @@ class Config:
             if mt.length != dep.final_length:
                 notes.append(f"main_tether.length = {mt.length:g} m is not used with deployment: the tethers "
                              "grow from deployment.initial_length to deployment.final_length")
+        env = self.environment
+        if env.wind_file is not None and env.wind_model != "series":
+            notes.append(f"environment.wind_file is set but environment.wind_model = {env.wind_model!r}: "
+                         "the file is not read")
+        if env.wind_model == "synthetic" and env.wind_sample_interval > 0.25 * env.wind_correlation_time:
+            notes.append(f"environment.wind_sample_interval = {env.wind_sample_interval:g} s is more than a quarter "
+                         f"of environment.wind_correlation_time = {env.wind_correlation_time:g} s: the interpolated "
+                         "series is smoother than its stated model")
+        if self.voltage_control.mode != "constant" and self.voltage_control.margin == 0:
+            notes.append(f"voltage_control.mode = {self.voltage_control.mode!r} with voltage_control.margin = 0: "
+                         "the voltages are not modulated")
         if out.checkpoint_interval is not None and out.checkpoint_interval > out.duration:
             notes.append(f"output.checkpoint_interval = {out.checkpoint_interval:g} s is longer than "
                          f"output.duration = {out.duration:g} s: no checkpoint will be written")
@@ -916,19 +957,26 @@ class Derivation:
     ``aux_chord``: ``aux_length`` is the chord of ``hub_radius`` and
     ``main_length`` (``aux_tether.length`` unset); ``offset_factor``:
     ``spin_plane_offset = offset_factor * hub_height`` (``attitude.spin_plane_offset``
-    unset), None when the offset is given.
+    unset), None when the offset is given; ``commanded_from_attitude``:
+    ``commanded_sail_angle = |sail_angle|`` (``voltage_control.sail_angle_deg``
+    unset); ``max_voltage_nominal``: ``max_voltage = voltage``
+    (``voltage_control.max_voltage`` unset).
     """
 
     count: int
     aux_chord: bool
     offset_factor: float | None
+    commanded_from_attitude: bool = True
+    max_voltage_nominal: bool = True
 
     @classmethod
     def of(cls, cfg: Config) -> Derivation:
         """The derivation a config implies."""
         given = cfg.attitude.spin_plane_offset is not None
         factor = None if given else CONFIGURATION_OFFSET[cfg.attitude.configuration]
-        return cls(cfg.main_tether.count, cfg.aux_tether.length is None, factor)
+        vc = cfg.voltage_control
+        return cls(cfg.main_tether.count, cfg.aux_tether.length is None, factor,
+                   vc.sail_angle_deg is None, vc.max_voltage is None)
 
     def apply(self, fields: Mapping[str, Any], changed=None) -> dict[str, Any]:
         """``fields`` (Params field -> float or array) with the derived fields recomputed.
@@ -944,6 +992,10 @@ class Derivation:
             out["aux_length"] = aux_chord(out["hub_radius"], out["main_length"], self.count)
         if self.offset_factor is not None and "spin_plane_offset" not in fixed and touched("hub_height"):
             out["spin_plane_offset"] = self.offset_factor * out["hub_height"]
+        if self.commanded_from_attitude and "commanded_sail_angle" not in fixed and touched("sail_angle"):
+            out["commanded_sail_angle"] = abs(out["sail_angle"])
+        if self.max_voltage_nominal and "max_voltage" not in fixed and touched("voltage"):
+            out["max_voltage"] = out["voltage"]
         return out
 
 

@@ -10,7 +10,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-from . import environment, hub, tether
+from . import environment, hub, solar_wind, tether, voltage
 from .constants import MU_SUN
 from .smallops import small_matmul
 from .system import _chain_mass_action, chain_forces, element_mass_action, mass_solve, nodes, scatter
@@ -88,6 +88,9 @@ class Evaluation(eqx.Module):
     sail_spin_rate: jax.Array  # ()
     control_torque: jax.Array  # (3,) inertial hub control torque
     control_force: jax.Array  # (3, m) remote-unit control forces
+    nutation_torque: jax.Array  # (3,) inertial hub nutation damping torque
+    voltage: jax.Array  # (m,) main-tether voltages (V)
+    wind: jax.Array  # (3,) solar wind speed (m/s), electron density (m^-3), temperature (eV) at the hub
     multipliers: jax.Array  # (6,) hub constraint multipliers
 
 
@@ -109,24 +112,33 @@ def tidal_tensor(ref, mu):
     return -mu / (r2 * jnp.sqrt(r2)) * (jnp.eye(3) - 3.0 * jnp.outer(rhat, rhat))
 
 
-def _thrust_loads(main, sun_pos, p):
+def wind_at(t, sun_pos, p, model):
+    """Solar wind velocity (3,) m/s and the plasma (3,) ``[speed, density, temperature]`` at ``sun_pos`` (3,) m.
+
+    ``model`` is ``environment.wind_model`` (:mod:`esail_jax.solar_wind`); density
+    and temperature are scaled from 1 au to ``|sun_pos|``.
+    """
+    speed, n_1au, t_1au = solar_wind.conditions(t, p, model)
+    density, temp = environment.plasma_at(sun_pos, n_1au, t_1au, p.temperature_scaling)
+    wind = speed * solar_wind.direction(_unit(sun_pos), p)
+    return wind, jnp.stack([speed, density, temp])
+
+
+def _thrust_loads(main, wind, plasma, volts, p):
     """Consistent thrust on the charged main tethers (27)-(28), per element end (3, m, Ne), the same at both.
 
-    Plasma density, temperature and the (radial) wind direction are taken at
-    the hub CM ``sun_pos``: across a 10 km sail at 1 au they vary by ~1e-7
-    relative. The load is then uniform along each element and acts over its
-    current length; half goes to each node (exact consistent integration).
+    ``wind`` (3,) and ``plasma`` (3,) (:func:`wind_at`) are taken at the hub
+    CM: across a 10 km sail at 1 au they vary by ~1e-7 relative. ``volts``
+    is a scalar or per tether (m, 1). The load is uniform along each element
+    and acts over its current length; half goes to each node (exact
+    consistent integration).
     """
     xa, xb = ends(main)
     dx = xb - xa
     length = jnp.sqrt(jnp.sum(dx * dx, axis=0))
     tangent = _unit(dx)
-    density, temp = environment.plasma_at(
-        sun_pos, p.electron_density_1au, p.electron_temperature_ev, p.temperature_scaling
-    )
-    wind = (p.solar_wind_speed * _unit(sun_pos))[:, None, None]
     f = environment.thrust_per_length(
-        tangent, wind, density, temp, p.voltage, p.main_radius, p.thrust_coefficient
+        tangent, wind[:, None, None], plasma[1], plasma[2], volts, p.main_radius, p.thrust_coefficient
     )
     return 0.5 * p.thrust * f * length
 
@@ -191,7 +203,16 @@ def evaluate(t, state, system):
         tau_gg = p.gravity * hub.gravity_gradient_torque(ref_pos + ph[:, 0], frame, system.inertia_b, MU_SUN)
         f_hub = hub.torque_force(tau_gg, ph).at[:, 0].add(g_hub)
         tidal = p.gravity * tidal_tensor(ref_pos, MU_SUN)
-        thrust_half = _thrust_loads(main, ref_pos + ph[:, 0], p)
+        sun_pos = ref_pos + ph[:, 0]
+        wind, plasma = wind_at(t, sun_pos, p, s.wind_model)
+        if s.voltage_law == "constant":
+            volts = p.voltage
+            voltages = jnp.full(s.count, p.voltage)
+        else:
+            voltages = voltage.tether_voltages(s.voltage_law, t, ru, ru_d, system.ru_mass, n, w_t, _unit(sun_pos),
+                                               frame[:, 1], wind, plasma, p, s.smooth_saturation)
+            volts = voltages[:, None]
+        thrust_half = _thrust_loads(main, wind, plasma, volts, p)
         thrust_nodes = chain_forces(thrust_half, thrust_half)
         tidal_a, tidal_b = _tidal_loads(main, system.l0_main, p.main_linear_density, tidal)
         main_a, main_b = main_a + tidal_a + thrust_half, main_b + tidal_b + thrust_half
@@ -226,6 +247,13 @@ def evaluate(t, state, system):
             force = saturate(p.gain_remote * (p.desired_spin_rate - w_t), p.max_force, s.smooth_saturation)
             f_ru = active * force * _unit(jnp.cross(n[:, None], ru, axis=0))
             f_main = f_main.at[:, :, -1].add(f_ru)
+        tau_n = jnp.zeros(3)
+        if s.nutation_damping:  # a torque against the hub's angular velocity across its axis
+            w_perp = omega - (omega @ x_b) * x_b
+            rate = jnp.sqrt(jnp.where(w_perp @ w_perp > 0, w_perp @ w_perp, 1.0)) * (w_perp @ w_perp > 0)
+            size = saturate(p.gain_nutation * rate, p.max_nutation_torque, s.smooth_saturation)
+            tau_n = -size * _unit(w_perp)
+            f_hub = f_hub + hub.torque_force(tau_n, ph)
 
     with jax.named_scope("constraint_solve"):
         force = scatter(f_hub, f_main, f_aux, s, system.anchor_coeffs, deployed)
@@ -256,7 +284,8 @@ def evaluate(t, state, system):
         accel=accel, hub=ph, hub_rate=phd, main=main, main_rate=main_d, aux=aux, aux_rate=aux_d,
         ref_pos=ref_pos, ref_vel=ref_vel, tension_main=tension_main, tension_aux=tension_aux,
         thrust_nodes=thrust_nodes, anchor_force=anchor_force, spin_normal=n, sail_spin_rate=w_t,
-        control_torque=tau_c, control_force=f_ru, multipliers=lam,
+        control_torque=tau_c, control_force=f_ru, nutation_torque=tau_n, voltage=voltages, wind=plasma,
+        multipliers=lam,
     )
 
 

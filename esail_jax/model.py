@@ -16,6 +16,7 @@ import equinox as eqx
 import jax
 
 from . import config as config_mod
+from . import solar_wind
 from .integrate import Controls, SolverOptions, save_times
 from .system import Params, Structure
 
@@ -30,8 +31,12 @@ class Model(eqx.Module):
     ts: jax.Array
 
 
-def structure_from_config(cfg) -> Structure:
-    """The static :class:`Structure` of a config (its structural keys)."""
+def structure_from_config(cfg, voltage_law=None) -> Structure:
+    """The static :class:`Structure` of a config (its structural keys).
+
+    ``voltage_law``: a callable of :mod:`esail_jax.voltage`'s signature, in place
+    of ``voltage_control.mode``.
+    """
     mt, at = cfg.main_tether, cfg.aux_tether
     return Structure(
         count=mt.count,
@@ -44,12 +49,15 @@ def structure_from_config(cfg) -> Structure:
         control_mode=cfg.control.mode,
         smooth_saturation=cfg.control.saturation == "smooth",
         deployment=bool(cfg.deployment.enabled),
+        nutation_damping=bool(cfg.control.nutation_damping),
+        wind_model=cfg.environment.wind_model,
+        voltage_law=cfg.voltage_control.mode if voltage_law is None else voltage_law,
     )
 
 
-def model_from_config(cfg) -> Model:
-    """The :class:`Model` of a validated Config."""
-    structure = structure_from_config(cfg)
+def model_from_config(cfg, voltage_law=None) -> Model:
+    """The :class:`Model` of a validated Config (reads a wind series file; ConfigError if it is bad)."""
+    structure = structure_from_config(cfg, voltage_law)
     sol, out = cfg.solver, cfg.output
     options = SolverOptions(
         method=sol.method,
@@ -62,7 +70,7 @@ def model_from_config(cfg) -> Model:
     return Model(
         structure=structure,
         options=options,
-        params=Params(**config_mod.param_values(cfg)),
+        params=Params(**config_mod.param_values(cfg), **solar_wind.table(cfg)),
         controls=controls,
         ts=save_times(out.duration, out.save_interval),
     )

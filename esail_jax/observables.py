@@ -193,4 +193,9 @@ def observe(t, state, system):
         "tether_length_main": jnp.sum(system.l0_main, axis=1),
         "tether_length_aux": jnp.sum(system.l0_aux, axis=1),
         "slack_elements": jnp.sum((ev.tension_main <= 0.0) & (system.l0_main > 0)).astype(jnp.float64),
+        "nutation_torque": jnp.sqrt(ev.nutation_torque @ ev.nutation_torque),
+        "voltage": ev.voltage,
+        "solar_wind_speed": ev.wind[0],
+        "electron_density": ev.wind[1],
+        "electron_temperature": ev.wind[2],
     }

@@ -138,7 +138,7 @@ class _Run:
 
 
 def simulate(cfg=None, *, progress=None, y0=None, checkpoint=None, resume_from=None, handle_signals=False,
-             stop_at=None):
+             stop_at=None, voltage_law=None):
     """Run one E-sail simulation and return its observables as an ``xarray.Dataset``.
 
     Arguments:
@@ -156,6 +156,8 @@ def simulate(cfg=None, *, progress=None, y0=None, checkpoint=None, resume_from=N
             :mod:`esail_jax.watch`), whatever ``output.checkpoint_interval``;
             the compile time is then measured (``attrs["compile_time"]``).
         stop_at: stop (status ``interrupted``) at the first chunk end at or after this time (s).
+        voltage_law: a callable ``law(inputs) -> (m,) V`` of :mod:`esail_jax.voltage`
+            in place of ``voltage_control.mode`` (not saved in the result's config).
 
     The run is integrated in chunks of ``output.checkpoint_interval`` (one
     chunk when unset), each a call of the same compiled :func:`solve`; a
@@ -179,7 +181,7 @@ def simulate(cfg=None, *, progress=None, y0=None, checkpoint=None, resume_from=N
 
     precision.require()
     cfg = config_mod.default_config() if cfg is None else cfg
-    model = model_from_config(cfg)
+    model = model_from_config(cfg, voltage_law)
     options = dataclasses.replace(model.options, interruptible=bool(handle_signals))
     if progress is not None:
         options = dataclasses.replace(options, progress=bool(progress))

@@ -42,6 +42,9 @@ class Structure:
     control_mode: str = "none"
     smooth_saturation: bool = False
     deployment: bool = False
+    nutation_damping: bool = False
+    wind_model: str = "constant"
+    voltage_law: object = "constant"  # "constant", "sail_angle" or a callable (esail_jax.voltage)
 
     @property
     def aux_count(self):
@@ -112,6 +115,19 @@ class Params(eqx.Module):
     deployment_start: jax.Array = _param("deployment_start")
     constraint_stabilization: jax.Array = _param("constraint_stabilization")
     smooth_strain_width: jax.Array = _param("smooth_strain_width")
+    gain_nutation: jax.Array = _param("gain_nutation")
+    max_nutation_torque: jax.Array = _param("max_nutation_torque")
+    commanded_sail_angle: jax.Array = _param("commanded_sail_angle")
+    voltage_gain: jax.Array = _param("voltage_gain")
+    thrust_margin: jax.Array = _param("thrust_margin")
+    max_voltage: jax.Array = _param("max_voltage")
+    wind_speed_sigma: jax.Array = _param("wind_speed_sigma")
+    wind_density_sigma: jax.Array = _param("wind_density_sigma")
+    wind_temperature_sigma: jax.Array = _param("wind_temperature_sigma")
+    wind_angle: jax.Array = _param("wind_angle")
+    # the wind table (esail_jax.solar_wind.table): times (k,) s and values (k, 3)
+    wind_times: jax.Array = eqx.field(converter=_array, default=(0.0, 1.0))
+    wind_values: jax.Array = eqx.field(converter=_array, default=((0.0, 0.0, 0.0), (0.0, 0.0, 0.0)))
 
 
 class System(eqx.Module):

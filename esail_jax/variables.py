@@ -37,6 +37,11 @@ DIMS = {
     "tether_length_main": ("tether",),
     "tether_length_aux": ("aux",),
     "slack_elements": (),
+    "nutation_torque": (),
+    "voltage": ("tether",),
+    "solar_wind_speed": (),
+    "electron_density": (),
+    "electron_temperature": (),
 }
 
 UNITS = {
@@ -72,6 +77,11 @@ UNITS = {
     "tether_length_main": "m",
     "tether_length_aux": "m",
     "slack_elements": "1",
+    "nutation_torque": "N m",
+    "voltage": "V",
+    "solar_wind_speed": "m/s",
+    "electron_density": "m^-3",
+    "electron_temperature": "eV",
 }
 
 DESCRIPTIONS = {
@@ -107,4 +117,9 @@ DESCRIPTIONS = {
     "tether_length_main": "deployed (unstretched) main-tether length",
     "tether_length_aux": "unstretched auxiliary-tether length",
     "slack_elements": "number of main-tether elements with zero tension",
+    "nutation_torque": "magnitude of the hub's nutation damping torque (across Xb)",
+    "voltage": "voltage of each main tether (voltage_control)",
+    "solar_wind_speed": "solar wind speed at the hub",
+    "electron_density": "solar wind electron density at the hub",
+    "electron_temperature": "solar wind electron temperature at the hub",
 }

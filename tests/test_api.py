@@ -77,7 +77,9 @@ def test_plot_does_not_import_jax(tmp_path):
 
 
 def test_every_params_field_is_set_by_one_key_or_derived():
-    fields = [f.name for f in Params.__dataclass_fields__.values()]
+    from esail_jax.solar_wind import TABLE_FIELDS
+
+    fields = [f.name for f in Params.__dataclass_fields__.values() if f.name not in TABLE_FIELDS]
     mapped = [field for field, _ in C.PARAM_KEYS.values()]
     assert sorted(mapped) == sorted(fields)  # each field exactly once
     assert set(C.DIFFERENTIABLE_KEYS) <= set(C.PARAM_KEYS)
@@ -87,7 +89,7 @@ def test_every_params_field_is_set_by_one_key_or_derived():
 def test_default_params_are_the_default_config():
     p, q = Params(), model_from_config(es.default_config()).params
     for name in Params.__dataclass_fields__:
-        assert float(getattr(p, name)) == float(getattr(q, name)), name
+        np.testing.assert_array_equal(getattr(p, name), getattr(q, name), err_msg=name)
     assert float(p.aux_length) == 2 * 10001.0 * math.sin(math.pi / 12)
     assert float(p.sail_angle) == 0.0 and float(p.sun_distance) == 1.495978707e11
 
@@ -110,13 +112,17 @@ def _other_value(key, value):
 
 
 def _shape(model):
-    return model.structure, model.options, tuple(np.asarray(model.ts))
+    """What compiles: structure, options, saved times and the shapes of the traced parameters."""
+    shapes = tuple(np.shape(x) for x in jax.tree.leaves(model.params))
+    return model.structure, model.options, tuple(np.asarray(model.ts)), shapes
 
 
 @pytest.mark.parametrize("dotted", [d for d, _ in C.iter_keys()])
 def test_structural_flag_matches_what_a_key_changes(dotted):
     """A key marked structural changes the static model (structure, options or saved times); no other key does."""
     base = es.default_config().replace(**{"output.duration": 600.0, "control.mode": "hub", "initial.state": "unstretched"})
+    if dotted.startswith("environment.wind_"):  # the wind table's keys act on a synthetic wind
+        base = base.replace(**{"environment.wind_model": "synthetic", "output.duration": 6000.0})
     key = dict(C.iter_keys())[dotted]
     new = _other_value(key, base[dotted])
     try:
