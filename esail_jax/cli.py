@@ -411,7 +411,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     tune = sub.add_parser("tune", help="optimise parameters against an objective")
     tune.add_argument("config", metavar="CONFIG")
-    tune.add_argument("--objective", metavar="NAME", help="spin_rate or nutation")
+    tune.add_argument("--objective", metavar="NAME", help="spin_rate, nutation or sail_angle")
     tune.add_argument("--params", metavar="KEY,...", help="comma-separated section.key names to tune")
     tune.add_argument("-o", "--output", metavar="TUNED.toml", help="tuned config (TOML)")
     tune.add_argument("--optimizer", choices=("adam", "sgd", "lbfgs"), default="adam")

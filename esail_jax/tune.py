@@ -22,7 +22,10 @@ Built-in objectives (:data:`OBJECTIVES`), each ``f(obs, ts, params) -> scalar``:
   ``effort_weight`` (default 0.05). Time integrals by the trapezoid rule
   over the saved times.
 * ``"nutation"``: RMS of the transverse hub rates, ``sqrt(1/T int (w_by^2 +
-  w_bz^2) dt)`` in mrad/s.
+  w_bz^2) dt)`` in mrad/s (tunes ``control.gain_nutation``).
+* ``"sail_angle"``: RMS sail-angle error in degrees, ``sqrt(1/T int (alpha -
+  alpha_c)^2 dt)`` with ``alpha_c`` = ``voltage_control.sail_angle_deg``
+  (tunes the voltage law's gain and margin).
 
 A custom objective is any callable with that signature (``params`` is the
 :class:`~esail_jax.system.Params` of the run).
@@ -53,7 +56,7 @@ from .model import model_from_config
 from .watch import Watch, signals_caught, stop_requested
 from ._callable import make_callable
 
-__all__ = ["OBJECTIVES", "TuneResult", "nutation", "spin_rate_tracking", "tune"]
+__all__ = ["OBJECTIVES", "TuneResult", "nutation", "sail_angle_tracking", "spin_rate_tracking", "tune"]
 
 
 def _integral(y, ts):
@@ -81,7 +84,15 @@ def nutation(obs, ts, params):
     return 1e3 * jnp.sqrt(_integral(w[:, 1] ** 2 + w[:, 2] ** 2, ts) / span)
 
 
-OBJECTIVES: dict[str, Callable] = {"spin_rate": spin_rate_tracking, "nutation": nutation}
+def sail_angle_tracking(obs, ts, params):
+    """RMS error (deg) of the sail angle against the commanded one over the run."""
+    span = ts[-1] - ts[0]
+    err = jnp.degrees(obs["sail_angle"] - params.commanded_sail_angle)
+    return jnp.sqrt(_integral(err**2, ts) / span)
+
+
+OBJECTIVES: dict[str, Callable] = {"spin_rate": spin_rate_tracking, "nutation": nutation,
+                                   "sail_angle": sail_angle_tracking}
 
 
 @dataclasses.dataclass(frozen=True)

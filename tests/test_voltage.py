@@ -198,3 +198,13 @@ def test_nutation_damping_torque_is_across_the_hub_axis():
     fast = es.dynamics.State(y0.q, y0.qd.at[:, :4].set(initial.rigid_velocity(y0.q[:, :4], omega * 10)))
     ev = evaluate(0.0, fast, system)  # 1e-3 rad/s across: saturated at 0.02 N m
     assert float(jnp.linalg.norm(ev.nutation_torque)) == pytest.approx(0.02, rel=1e-12)
+
+
+def test_sail_angle_objective_is_the_rms_error_in_degrees():
+    from esail_jax.system import Params
+    from esail_jax.tune import OBJECTIVES
+
+    ts = jnp.linspace(0.0, 100.0, 401)
+    alpha = 0.5 + np.radians(2.0) * jnp.sin(2.0 * np.pi * ts / 100.0)  # 2 deg amplitude: RMS sqrt(2) deg
+    loss = OBJECTIVES["sail_angle"]({"sail_angle": alpha}, ts, Params(commanded_sail_angle=0.5))
+    assert float(loss) == pytest.approx(np.sqrt(2.0), rel=1e-12)
