@@ -9,7 +9,10 @@ update, line search included for L-BFGS) is ONE jitted call, compiled once.
 Parameters are optimised in scaled coordinates ``x`` (0 at the start):
 a key whose value must be positive and starts positive (gains, moduli,
 densities, lengths, masses) is ``v0 exp(x)`` -- it stays positive and the
-learning rate is a relative step; any other key is ``v0 + s x`` with
+learning rate is a relative step; such a key with an upper bound too
+(``voltage_control.margin``, the wind's ``sigma``s) is the logistic
+``lo + (hi - lo) sigmoid(x + logit((v0 - lo) / (hi - lo)))``, which stays
+inside its range; any other key is ``v0 + s x`` with
 ``s = |v0|``, or 1 in the key's units when ``v0 = 0``
 (``attitude.spin_plane_offset``: the hub height).
 
@@ -187,20 +190,22 @@ def read_history(path) -> dict[str, np.ndarray]:
     return {name: np.array([float(r[i]) for r in rows[1:]]) for i, name in enumerate(rows[0])}
 
 
-def _scales(cfg: Config, keys: Sequence[str], base: dict) -> tuple[tuple[bool, float], ...]:
-    """Per key: (log-parametrised, scale)."""
+def _scales(cfg: Config, keys: Sequence[str], base: dict) -> tuple[tuple[str, float, float, float], ...]:
+    """Per key: (parametrisation ``"log"``, ``"bounded"`` or ``"linear"``, scale, lo, hi), in the key's units."""
     out = []
     for key in keys:
         v0 = float(base[key])
         section, name = key.split(".")
         spec = config_mod.SCHEMA[section][name]
         positive = spec.lo is not None and spec.lo >= 0.0
-        if positive and v0 > 0:
-            out.append((True, 1.0))
+        if positive and v0 > 0 and spec.hi is not None and v0 < spec.hi:
+            out.append(("bounded", 1.0, spec.lo, spec.hi))
+        elif positive and v0 > 0:
+            out.append(("log", 1.0, 0.0, 0.0))
         elif key == "attitude.spin_plane_offset" and v0 == 0:
-            out.append((False, float(cfg.hub.height)))
+            out.append(("linear", float(cfg.hub.height), 0.0, 0.0))
         else:
-            out.append((False, abs(v0) if v0 != 0 else 1.0))
+            out.append(("linear", abs(v0) if v0 != 0 else 1.0, 0.0, 0.0))
     return tuple(out)
 
 
@@ -226,8 +231,14 @@ class _Problem(eqx.Module):
 
     def values(self, x):
         out = {}
-        for (key, v0), (log, scale) in zip(self.base.items(), self.scales):
-            out[key] = v0 * jnp.exp(x[key]) if log else v0 + scale * x[key]
+        for (key, v0), (kind, scale, lo, hi) in zip(self.base.items(), self.scales):
+            if kind == "log":
+                out[key] = v0 * jnp.exp(x[key])
+            elif kind == "bounded":  # a logistic through v0 at x = 0, inside (lo, hi)
+                offset = jnp.log((v0 - lo) / (hi - v0))
+                out[key] = lo + (hi - lo) * jax.nn.sigmoid(x[key] + offset)
+            else:
+                out[key] = v0 + scale * x[key]
         return out
 
     def with_crossings(self, x):

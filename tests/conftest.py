@@ -1,5 +1,32 @@
-"""Shared pytest setup: the model is float64 everywhere (docs/model.md)."""
+"""Shared pytest setup: the model is float64 everywhere (docs/model.md), and compiled
+functions are dropped between test modules once the process holds too much memory."""
+
+import os
 
 import jax
+import pytest
 
 jax.config.update("jax_enable_x64", True)
+
+RESIDENT_LIMIT = 6 * 2**30
+"""Bytes of resident memory above which the compiled functions of earlier modules are dropped.
+
+One pytest process compiles a few hundred solves; kept all together they grew past what a
+24 GiB machine holds, and XLA aborted while compiling late in the suite. Modules that share a
+structure (tests/sails.py) still share its compile while the process stays below the limit."""
+
+
+def _resident_bytes():
+    """This process's resident memory (bytes), or 0 where /proc is not there."""
+    try:
+        with open("/proc/self/statm") as fh:
+            return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+    except (OSError, ValueError, IndexError):
+        return 0
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _bounded_memory():
+    if _resident_bytes() > RESIDENT_LIMIT:
+        jax.clear_caches()
+    yield

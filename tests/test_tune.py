@@ -10,6 +10,7 @@ so they share one compiled step.
 
 import math
 
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -121,3 +122,20 @@ def test_api_bad_input(tiny):
     with pytest.raises(ConfigError, match="steps"):
         tune(cfg, KEYS, steps=0)
     assert set(OBJECTIVES) >= {"spin_rate", "nutation"}
+
+
+def test_bounded_keys_stay_inside_their_range():
+    # voltage_control.margin is in [0, 0.5]: a logistic through its start, never past a bound;
+    # an unbounded positive gain stays log-parametrised (a relative step)
+    from esail_jax.tune import _Problem, _scales
+
+    cfg = es.default_config()
+    keys = ("voltage_control.margin", "control.gain_hub")
+    base = {"voltage_control.margin": jnp.asarray(0.2), "control.gain_hub": jnp.asarray(10.0)}
+    scales = _scales(cfg, keys, base)
+    assert [s[0] for s in scales] == ["bounded", "log"]
+    problem = _Problem(f=None, base=base, scales=scales, objective=None)
+    at = lambda x: {k: float(v) for k, v in problem.values({keys[0]: jnp.asarray(x), keys[1]: jnp.asarray(x)}).items()}  # noqa: E731
+    assert at(0.0) == pytest.approx({keys[0]: 0.2, keys[1]: 10.0}, rel=1e-15)
+    assert 0.49 < at(8.0)[keys[0]] < 0.5 and 0.0 < at(-8.0)[keys[0]] < 0.01
+    assert at(1.0)[keys[1]] == pytest.approx(10.0 * np.e, rel=1e-15)
