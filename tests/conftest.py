@@ -11,9 +11,12 @@ jax.config.update("jax_enable_x64", True)
 RESIDENT_LIMIT = 6 * 2**30
 """Bytes of resident memory above which the compiled functions of earlier modules are dropped.
 
-One pytest process compiles a few hundred solves; kept all together they grew past what a
-24 GiB machine holds, and XLA aborted while compiling late in the suite. Modules that share a
-structure (tests/sails.py) still share its compile while the process stays below the limit."""
+One pytest process compiles a few hundred solves. Without this, XLA aborted twice while
+compiling late in the full suite, at the same test (the first compile of a Python voltage
+law), though that test passes with only its neighbours; with it the suite passed, at a peak
+of 6.1 GiB resident, so it is not the machine's memory running out, and which state of
+XLA's the clear resets is not known. Modules that share a structure (tests/sails.py) still
+share its compile while the process stays below the limit."""
 
 
 def _resident_bytes():
