@@ -129,7 +129,9 @@ def tether_voltages(law, t, ru, ru_rate, masses, n, w_t, sun_dir, y_b, wind, pla
     if law == "constant":
         return jnp.full(ru.shape[1], p.voltage)
     h = jnp.sum(masses * jnp.cross(ru, ru_rate, axis=0), axis=1)
-    alpha = sail_angle(h / jnp.sqrt(h @ h), sun_dir)
+    h2 = h @ h
+    axis = jnp.where(h2 > 0, h / jnp.sqrt(jnp.where(h2 > 0, h2, 1.0)), n)  # a sail at rest: its plane's normal
+    alpha = sail_angle(axis, sun_dir)
     along = (wind @ ru) / jnp.sqrt(jnp.sum(ru * ru, axis=0))
     inputs = VoltageInputs(
         t=t, phase=spin_phase(ru, n, sun_dir, y_b), sail_angle=alpha,
