@@ -90,7 +90,7 @@ class Evaluation(eqx.Module):
     control_force: jax.Array  # (3, m) remote-unit control forces
     nutation_torque: jax.Array  # (3,) inertial hub nutation damping torque
     voltage: jax.Array  # (m,) main-tether voltages (V)
-    wind: jax.Array  # (3,) solar wind speed (m/s), electron density (m^-3), temperature (eV) at the hub
+    plasma: jax.Array  # (3,) solar wind speed (m/s), electron density (m^-3), temperature (eV) at the hub
     multipliers: jax.Array  # (6,) hub constraint multipliers
 
 
@@ -284,7 +284,7 @@ def evaluate(t, state, system):
         accel=accel, hub=ph, hub_rate=phd, main=main, main_rate=main_d, aux=aux, aux_rate=aux_d,
         ref_pos=ref_pos, ref_vel=ref_vel, tension_main=tension_main, tension_aux=tension_aux,
         thrust_nodes=thrust_nodes, anchor_force=anchor_force, spin_normal=n, sail_spin_rate=w_t,
-        control_torque=tau_c, control_force=f_ru, nutation_torque=tau_n, voltage=voltages, wind=plasma,
+        control_torque=tau_c, control_force=f_ru, nutation_torque=tau_n, voltage=voltages, plasma=plasma,
         multipliers=lam,
     )
 

@@ -195,7 +195,7 @@ def observe(t, state, system):
         "slack_elements": jnp.sum((ev.tension_main <= 0.0) & (system.l0_main > 0)).astype(jnp.float64),
         "nutation_torque": jnp.sqrt(ev.nutation_torque @ ev.nutation_torque),
         "voltage": ev.voltage,
-        "solar_wind_speed": ev.wind[0],
-        "electron_density": ev.wind[1],
-        "electron_temperature": ev.wind[2],
+        "solar_wind_speed": ev.plasma[0],
+        "electron_density": ev.plasma[1],
+        "electron_temperature": ev.plasma[2],
     }

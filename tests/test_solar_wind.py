@@ -151,7 +151,7 @@ def test_a_constant_series_is_the_constant_wind(tmp_path):
         model = model_from_config(cfg)
         system = assemble(model.structure, model.params)
         out.append(evaluate(1234.0, initial.start(system, "equilibrium"), system))
-    np.testing.assert_allclose(np.asarray(out[1].wind), np.asarray(out[0].wind), rtol=1e-14)
+    np.testing.assert_allclose(np.asarray(out[1].plasma), np.asarray(out[0].plasma), rtol=1e-14)
     np.testing.assert_allclose(np.asarray(out[1].thrust_nodes), np.asarray(out[0].thrust_nodes), rtol=1e-12,
                                atol=1e-20)
 

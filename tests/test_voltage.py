@@ -104,12 +104,12 @@ def test_sail_angle_law_inputs_and_modulation():
     wind = jnp.array([SPEED, 0.0, 0.0])
     along = np.asarray(wind @ ru) / np.linalg.norm(np.asarray(ru), axis=0)
     cross = np.sqrt(SPEED**2 - along**2)
-    expected = [float(voltage.voltage_for_thrust(f, V0, v, ev.wind[1], ev.wind[2], WIRE)) for f, v in zip(fraction, cross)]
+    expected = [float(voltage.voltage_for_thrust(f, V0, v, ev.plasma[1], ev.plasma[2], WIRE)) for f, v in zip(fraction, cross)]
     np.testing.assert_allclose(np.asarray(ev.voltage), expected, rtol=1e-12)
     assert np.ptp(np.asarray(ev.voltage)) > 1e3  # modulated
     at_rest, _ = _at_start(cfg.replace(**{"voltage_control.sail_angle_deg": None}))
     for v, s in zip(np.asarray(at_rest.voltage), cross):  # commanded = initial: every tether at 1 - m
-        assert v == pytest.approx(float(voltage.voltage_for_thrust(0.75, V0, s, ev.wind[1], ev.wind[2], WIRE)),
+        assert v == pytest.approx(float(voltage.voltage_for_thrust(0.75, V0, s, ev.plasma[1], ev.plasma[2], WIRE)),
                                   rel=1e-6)
 
 
