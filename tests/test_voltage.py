@@ -13,7 +13,7 @@ import pytest
 
 import esail_jax as es
 from esail_jax import environment, hub, initial, voltage
-from esail_jax.constants import ELEMENTARY_CHARGE, PROTON_MASS
+from esail_jax.constants import ELEMENTARY_CHARGE, MU_SUN, PROTON_MASS
 from esail_jax.dynamics import evaluate
 from esail_jax.model import model_from_config
 from esail_jax.system import assemble
@@ -140,7 +140,7 @@ def step_run():
     cfg = sail(**STEP)
     run = es.simulate(cfg)
     p = model_from_config(cfg).params  # gravity off: the Sun line turns as the sail flies on
-    ref = np.array([np.asarray(environment.reference_orbit(t, p.sun_distance, 1.32712440018e20, 0.0)[0])
+    ref = np.array([np.asarray(environment.reference_orbit(t, p.sun_distance, MU_SUN, 0.0)[0])
                     for t in run.time.values])
     sun = ref / np.linalg.norm(ref, axis=1)[:, None]
     h = run.angular_momentum.values
