@@ -2,8 +2,9 @@
 
 The physics asserted: eq. (28)'s voltage dependence per tether, its exact
 inversion from a thrust fraction, the Toivanen-Janhunen law turning the
-sail towards a commanded angle while the angular momentum along the wind is
-kept (so the spin rate follows ``w cos(alpha) = const``), and a damping
+sail towards a commanded angle while the angular momentum along the wind
+changes only as the Sun line turns (so the spin rate follows ``w cos(alpha)
+= const``), and a damping
 torque that is a torque across the hub axis only.
 """
 
@@ -24,7 +25,7 @@ SAIL = {
     "main_tether.count": 4, "main_tether.length": 1000.0, "main_tether.elements": 2, "aux_tether.elements": 2,
     "attitude.sail_angle_deg": 30.0, "output.progress": False, "environment.gravity": False,
 }
-"""4 tethers x 2 elements of 1 km, equilibrium start, no gravity (the Sun line stays put)."""
+"""4 tethers x 2 elements of 1 km, equilibrium start, no gravity (the sail flies a straight line)."""
 
 
 def sail(**overrides):
@@ -136,19 +137,21 @@ J ~ 1.2e6 kg m^2); the modulation saturates beyond 0.3 deg of error."""
 
 @pytest.fixture(scope="module")
 def step_run():
-    """The run, and the angle (rad) of its angular momentum H from the Sun line at each saved time."""
+    """The run; its angular momentum H (time, 3); the Sun line and its rate of turn (time, 3), 1/s."""
     cfg = sail(**STEP)
     run = es.simulate(cfg)
     p = model_from_config(cfg).params  # gravity off: the Sun line turns as the sail flies on
-    ref = np.array([np.asarray(environment.reference_orbit(t, p.sun_distance, MU_SUN, 0.0)[0])
-                    for t in run.time.values])
-    sun = ref / np.linalg.norm(ref, axis=1)[:, None]
-    h = run.angular_momentum.values
-    return run, h, sun
+    orbit = [environment.reference_orbit(t, p.sun_distance, MU_SUN, 0.0) for t in run.time.values]
+    pos = np.array([np.asarray(x) for x, _ in orbit])
+    vel = np.array([np.asarray(v) for _, v in orbit])
+    dist = np.linalg.norm(pos, axis=1)[:, None]
+    sun = pos / dist
+    sun_rate = (vel - sun * np.sum(sun * vel, axis=1)[:, None]) / dist
+    return run, run.angular_momentum.values, sun, sun_rate
 
 
 def test_commanded_sail_angle_step_is_tracked(step_run):
-    run, h, sun = step_run
+    run, h, sun, _ = step_run
     t = run.time.values
     alpha = np.degrees(run.sail_angle.values)  # of the spin plane's normal n
     alpha_h = np.degrees(np.arccos(np.sum(h * sun, axis=1) / np.linalg.norm(h, axis=1)))
@@ -163,13 +166,19 @@ def test_commanded_sail_angle_step_is_tracked(step_run):
 
 
 def test_turning_the_sail_keeps_the_angular_momentum_along_the_wind(step_run):
-    # the thrust torque on a straight tether is perpendicular to the wind: H.s stays while |H|
-    # grows by cos(30)/cos(31) = 1.0103. Measured: H.s changes by 3.6e-4 relative, what the Sun
-    # line's 0.03 deg turn over the run gives (and the tethers' bending); stated: 5 % of |H|'s change
-    run, h, sun = step_run
+    # the thrust torque on a straight tether is perpendicular to the wind, so H.s changes only as
+    # the Sun line s turns: d(H.s)/dt = H.ds/dt (the orbital Coriolis effect behind a held sail's
+    # secular spin change), while |H| grows by cos(30)/cos(31) = 1.0103. Measured: H.s changed by
+    # 1.013x that budget (3.6e-4 of H.s; the rest is the bent tethers' torque along the wind, 5e-6
+    # of H.s at most along the run). Stated: within 5 % of the budget, 2e-5 of H.s along the way
+    run, h, sun, sun_rate = step_run
+    t = run.time.values
     along = np.sum(h * sun, axis=1)
+    turn = np.sum(h * sun_rate, axis=1)
+    budget = np.concatenate([[0.0], np.cumsum(0.5 * (turn[1:] + turn[:-1]) * np.diff(t))])  # trapezoid
+    assert along[-1] - along[0] == pytest.approx(budget[-1], rel=0.05)
+    assert np.max(np.abs(along - along[0] - budget)) < 2e-5 * along[0]
     size = np.linalg.norm(h, axis=1)
-    assert abs(along[-1] / along[0] - 1.0) < 0.05 * abs(size[-1] / size[0] - 1.0)
     assert size[-1] / size[0] - 1.0 == pytest.approx(np.cos(np.radians(30.0)) / np.cos(np.radians(31.0)) - 1.0,
                                                      rel=0.1)
     # so the sail spins up: measured +4.6e-5 rad/s mean from 1500 s on, against +4.1e-5 for a
