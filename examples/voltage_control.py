@@ -1,6 +1,6 @@
 """Attitude control by tether voltage: a commanded sail-angle step, and the sail angle held in gusty wind.
 
-Two cases on a light sail (4 x 1 km tethers, 0.3 kg remote units, no aux
+Three cases on a light sail (4 x 1 km tethers, 0.3 kg remote units, no aux
 ring: a turn takes minutes, not days), from the spinning equilibrium:
 
 * ``step`` — the commanded sail angle steps from 30 to 31 deg (gravity off,
@@ -9,12 +9,16 @@ ring: a turn takes minutes, not days), from the spinning equilibrium:
 * ``gusty`` — 6 h on the orbit (gravity on) in a synthetic log-normal
   wind (seed 1), with every tether at a constant voltage and under the
   sail-angle law holding 30 deg: the Sun line turns by 0.04 deg an hour, so an
-  uncontrolled sail's angle drifts; the law holds it while the thrust gusts.
+  uncontrolled sail's angle drifts; the law holds it while the thrust gusts;
+* ``long`` — days on the orbit in a constant wind, the law holding +30 and
+  -30 deg and a constant-voltage sail at +30 deg: the secular spin change of
+  a sail that keeps its angle to the turning Sun line (Toivanen & Janhunen
+  2013), against ``d ln|H| / dt = Omega tan(alpha)``.
 
 Prints a table and writes ``voltage_control.md`` (the numbers) and PNG
 figures to the output folder::
 
-    python examples/voltage_control.py [-o results/voltage_control] [--hours 6]
+    python examples/voltage_control.py [-o results/voltage_control] [--hours 6] [--days 1] [--cases step,gusty,long]
 """
 
 import argparse
@@ -28,7 +32,7 @@ import numpy as np  # noqa: E402
 
 import esail_jax as es  # noqa: E402
 from esail_jax import environment  # noqa: E402
-from esail_jax.constants import MU_SUN  # noqa: E402
+from esail_jax.constants import AU, MU_SUN  # noqa: E402
 from esail_jax.model import model_from_config  # noqa: E402
 
 LIGHT = {
@@ -37,6 +41,9 @@ LIGHT = {
     "voltage_control.gain": 200.0, "voltage_control.margin": 0.3,
 }
 """The light sail of the tests (tests/test_voltage.py)."""
+
+HOLD_GAIN = 20.0
+"""The law's gain (1/rad) for the hours-long cases: at 200/rad the tethers' oscillation grows over hours."""
 
 
 def momentum_angle(ds, cfg):
@@ -73,8 +80,9 @@ def step_case():
 
 
 def gusty_case(hours):
-    """A day in gusty wind, constant voltage and the sail-angle law: numbers and the runs."""
+    """Hours in gusty wind, constant voltage and the sail-angle law: numbers and the runs."""
     base = es.default_config().replace(**{**LIGHT, "environment.wind_model": "synthetic", "environment.wind_seed": 1,
+                                          "voltage_control.gain": HOLD_GAIN,
                                           "output.duration": 3600.0 * hours, "output.save_interval": 300.0})
     runs, numbers = {}, {}
     for name, mode in (("constant voltage", "constant"), ("sail-angle law", "sail_angle")):
@@ -84,6 +92,7 @@ def gusty_case(hours):
         runs[name] = (ds, alpha_h)
         numbers[name] = {
             "steps": ds.attrs["num_steps"],
+            "min root tension, mN": 1e3 * np.min(ds.tension_main.values),
             "alpha_H at the end - 30, deg": alpha_h[-1] - 30.0,
             "rms(alpha_H - 30), deg": np.sqrt(np.mean((alpha_h - 30.0) ** 2)),
             "max |alpha_n - 30|, deg": np.max(np.abs(np.degrees(ds.sail_angle.values) - 30.0)),
@@ -94,8 +103,50 @@ def gusty_case(hours):
     return runs, numbers
 
 
-def figures(step, alpha_step, runs, out):
-    """Two figures: the step response, and the day in gusty wind."""
+LONG_CASES = (("law, +30 deg (spiralling out)", "sail_angle", 30.0), ("law, -30 deg (spiralling in)", "sail_angle", -30.0),
+              ("constant voltage, +30 deg", "constant", 30.0))
+"""The long-flight runs: name, voltage_control.mode, attitude.sail_angle_deg."""
+
+
+def long_config(days, mode, angle):
+    """The light sail on its orbit for ``days`` in a constant wind, the law at the hold gain."""
+    return es.default_config().replace(**{**LIGHT, "voltage_control.gain": HOLD_GAIN, "voltage_control.mode": mode,
+                                          "attitude.sail_angle_deg": angle, "output.duration": 86400.0 * days,
+                                          "output.save_interval": 1800.0})
+
+
+def long_numbers(ds, cfg):
+    """The secular change of one long run against ``d ln|H| / dt = Omega tan(alpha)``; also the angle of H."""
+    alpha_h, h, _ = momentum_angle(ds, cfg)
+    t = ds.time.values
+    size = np.linalg.norm(h, axis=1)
+    rate = np.sqrt(MU_SUN / (cfg["environment.sun_distance_au"] * AU) ** 3)  # the Sun line's turn, rad/s
+    predicted = rate * np.tan(np.radians(cfg["attitude.sail_angle_deg"]))  # d ln|H| / dt if the angle is held
+    return {
+        "steps": ds.attrs["num_steps"],
+        "alpha_H at the end - alpha_H(0), deg": alpha_h[-1] - alpha_h[0],
+        "rms(alpha_H - alpha_H(0)), deg": np.sqrt(np.mean((alpha_h - alpha_h[0]) ** 2)),
+        "d ln|H|/dt fitted, 1/s": np.polyfit(t, np.log(size), 1)[0],
+        "Omega tan(alpha), 1/s": predicted,
+        "|H| change over the run": size[-1] / size[0] - 1.0,
+        "spin rate change over the run": ds.spin_rate.values[-1] / ds.spin_rate.values[0] - 1.0,
+        "root tension min..max, mN": f"{1e3 * ds.tension_main.values.min():.2f}..{1e3 * ds.tension_main.values.max():.2f}",
+    }, alpha_h, size
+
+
+def long_case(days):
+    """Days on the orbit in a constant wind: the law at +-30 deg and constant voltage at +30 deg."""
+    runs, numbers = {}, {}
+    for name, mode, angle in LONG_CASES:
+        cfg = long_config(days, mode, angle)
+        ds = es.simulate(cfg)
+        numbers[name], alpha_h, size = long_numbers(ds, cfg)
+        runs[name] = (ds, alpha_h, size)
+    return runs, numbers
+
+
+def step_figure(step, alpha_step, out):
+    """The step response: sail angle of n and of H, spin rate, voltages."""
     fig, ax = plt.subplots(3, 1, figsize=(7, 8), sharex=True)
     t = step.time.values
     ax[0].plot(t, np.degrees(step.sail_angle.values), label="spin-plane normal n")
@@ -109,10 +160,11 @@ def figures(step, alpha_step, runs, out):
     ax[2].set_ylabel("tether voltages (kV)")
     ax[2].set_xlabel("time (s)")
     fig.suptitle("Commanded sail-angle step 30 -> 31 deg (4 x 1 km, 0.3 kg RUs)")
-    fig.tight_layout()
-    fig.savefig(out / "voltage_step.png", dpi=120)
-    plt.close(fig)
+    _save(fig, out / "voltage_step.png")
 
+
+def gusty_figure(runs, out):
+    """Hours in gusty wind: sail angle of H, spin rate, wind speed."""
     fig, ax = plt.subplots(3, 1, figsize=(7, 8), sharex=True)
     for name, (ds, alpha_h) in runs.items():
         hours = ds.time.values / 3600.0
@@ -126,8 +178,32 @@ def figures(step, alpha_step, runs, out):
     ax[2].set_ylabel("wind speed (km/s)")
     ax[2].set_xlabel("time (h)")
     fig.suptitle("Holding 30 deg on the orbit in a synthetic gusty wind (seed 1)")
+    _save(fig, out / "voltage_gusty.png")
+
+
+def long_figure(runs, numbers, out):
+    """Days on the orbit: sail angle of H, and |H| against exp(Omega tan(alpha) t)."""
+    fig, ax = plt.subplots(3, 1, figsize=(7, 8), sharex=True)
+    for name, (ds, alpha_h, size) in runs.items():
+        t = ds.time.values
+        line, = ax[0].plot(t / 86400.0, alpha_h, label=name)
+        ax[1].plot(t / 86400.0, 100 * (size / size[0] - 1.0), color=line.get_color())
+        if name.startswith("law"):  # the estimate holds for a sail that keeps its angle
+            ax[1].plot(t / 86400.0, 100 * np.expm1(numbers[name]["Omega tan(alpha), 1/s"] * t), ":",
+                       color=line.get_color())
+        ax[2].plot(t / 86400.0, 100 * (ds.spin_rate.values / ds.spin_rate.values[0] - 1.0), color=line.get_color())
+    ax[0].set_ylabel("sail angle of H (deg)")
+    ax[0].legend(fontsize=8)
+    ax[1].set_ylabel("|H| change (%)\n(dotted: exp(Omega tan(alpha) t))")
+    ax[2].set_ylabel("spin rate change (%)")
+    ax[2].set_xlabel("time (days)")
+    fig.suptitle("Secular spin change of a sail holding its angle to the turning Sun line")
+    _save(fig, out / "voltage_long.png")
+
+
+def _save(fig, path):
     fig.tight_layout()
-    fig.savefig(out / "voltage_gusty.png", dpi=120)
+    fig.savefig(path, dpi=120)
     plt.close(fig)
 
 
@@ -152,16 +228,31 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("-o", "--out", default="results/voltage_control", help="output folder")
     parser.add_argument("--hours", type=float, default=6.0, help="length of the gusty-wind case (h)")
+    parser.add_argument("--days", type=float, default=1.0, help="length of the long-flight case (days)")
+    parser.add_argument("--cases", default="step,gusty,long", help="comma-separated: step, gusty, long")
     args = parser.parse_args(argv)
+    cases = args.cases.split(",")
+    unknown = set(cases) - {"step", "gusty", "long"}
+    if unknown:
+        parser.error(f"--cases: unknown {sorted(unknown)}; choose from step, gusty, long")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    step, step_numbers, alpha_step = step_case()
-    runs, gusty_numbers = gusty_case(args.hours)
-    figures(step, alpha_step, runs, out)
-    text = (table("step 30 -> 31 deg", step_numbers) + "\n\n"
-            + table(f"{args.hours:g} h, gusty wind", gusty_numbers) + "\n")
+    tables = []
+    if "step" in cases:
+        step, step_numbers, alpha_step = step_case()
+        step_figure(step, alpha_step, out)
+        tables.append(table("step 30 -> 31 deg", step_numbers))
+    if "gusty" in cases:
+        runs, numbers = gusty_case(args.hours)
+        gusty_figure(runs, out)
+        tables.append(table(f"{args.hours:g} h, gusty wind", numbers))
+    if "long" in cases:
+        runs, numbers = long_case(args.days)
+        long_figure(runs, numbers, out)
+        tables.append(table(f"{args.days:g} days, constant wind", numbers))
+    text = "\n\n".join(tables) + "\n"
     print(text)
-    (out / "voltage_control.md").write_text(text)
+    (out / f"voltage_control_{'_'.join(cases)}.md").write_text(text)
 
 
 if __name__ == "__main__":
