@@ -6,6 +6,7 @@ sail angle ``a`` about ``Zs``), ``Yb = Zs x Xb``, ``Zb = Zs``. Main tether
 ``Zb``. Everything rotates rigidly with ``w = Omega0 + w_spin Xb``.
 """
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import optimistix as optx
@@ -177,8 +178,14 @@ def _unit_cols(v):
     return v / jnp.sqrt(jnp.sum(v * v, axis=0, keepdims=True))
 
 
+@eqx.filter_jit
 def start(system, kind):
-    """Initial :class:`State` of the named kind ("unstretched" or "equilibrium")."""
+    """Initial :class:`State` of the named kind ("unstretched" or "equilibrium").
+
+    Jitted, so that a call outside a solve (a test, a notebook) compiles once
+    instead of dispatching the root find's operations one by one; inside a
+    solve it is inlined.
+    """
     if kind == "equilibrium":
         return equilibrium(system)
     return unstretched(system)

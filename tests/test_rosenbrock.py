@@ -5,6 +5,7 @@ every run here has N_SAVES saved times, so each method compiles once.
 """
 
 import diffrax
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -117,22 +118,25 @@ def test_condensed_solve_is_the_dense_one(overrides):
     y = initial.start(system, "equilibrium")
     rng = np.random.default_rng(1)
     q = y.q + jnp.asarray(rng.normal(0.0, 0.5, y.q.shape)).at[:, :4].set(0.0)
-    y = State(q, jnp.zeros_like(q))
-    shift = 0.7
-    n = q.size
-    dq = jax.jacfwd(lambda x: _tether_force(x, y.qd, system))(q).reshape(n, n)
-    dv = jax.jacfwd(lambda x: _tether_force(q, x, system))(y.qd).reshape(n, n)
+    x, b = jnp.asarray(rng.normal(size=q.shape)), jnp.asarray(rng.normal(size=q.shape))
+    action, stiff_x, u, u_dense = _condensed_and_dense(State(q, jnp.zeros_like(q)), system, x, b)
+    np.testing.assert_allclose(action.ravel(), stiff_x, rtol=0, atol=1e-10 * jnp.abs(action).max())
+    assert float(jnp.linalg.norm(u.ravel() - u_dense)) <= 1e-10 * float(jnp.linalg.norm(u_dense))
+
+
+@eqx.filter_jit
+def _condensed_and_dense(y, system, x, b, shift=0.7):
+    """The stiffness action and the condensed velocity solve on ``x``, ``b`` (3, n), with their dense versions."""
+    n = y.q.size
+    dq = jax.jacfwd(lambda z: _tether_force(z, y.qd, system))(y.q).reshape(n, n)
+    dv = jax.jacfwd(lambda z: _tether_force(y.q, z, system))(y.qd).reshape(n, n)
     stiff_dense = -(dq + shift * dv)
-    mass = system.mass_action(jnp.eye(q.shape[1]))  # scalar (n/3, n/3); (3, n/3) arrays flatten xyz-major
+    mass = system.mass_action(jnp.eye(y.q.shape[1]))  # scalar (n/3, n/3); (3, n/3) arrays flatten xyz-major
     dense = shift**2 * jnp.kron(jnp.eye(3), mass) + stiff_dense
     factors = stiffness.factor(0.0, y, system, shift)
-    x = jnp.asarray(rng.normal(size=q.shape))
     action = stiffness.stiffness_action(x, factors, system)
-    np.testing.assert_allclose(action.ravel(), stiff_dense @ x.ravel(), rtol=0, atol=1e-10 * jnp.abs(action).max())
-    b = jnp.asarray(rng.normal(size=q.shape))
     u = stiffness.velocity_solve(factors, b, system)
-    u_dense = jnp.linalg.solve(dense, b.ravel())
-    assert float(jnp.linalg.norm(u.ravel() - u_dense)) <= 1e-10 * float(jnp.linalg.norm(u_dense))
+    return action, stiff_dense @ x.ravel(), u, jnp.linalg.solve(dense, b.ravel())
 
 
 def test_slack_elements_have_no_stiffness():
