@@ -1,4 +1,4 @@
-"""Attitude control by tether voltage: a commanded sail-angle step, and the sail angle held in gusty wind.
+"""Attitude control by tether voltage: a sail-angle step, the angle held in gusty wind and for days on the orbit.
 
 Three cases on a light sail (4 x 1 km tethers, 0.3 kg remote units, no aux
 ring: a turn takes minutes, not days), from the spinning equilibrium:
@@ -15,7 +15,7 @@ ring: a turn takes minutes, not days), from the spinning equilibrium:
   a sail that keeps its angle to the turning Sun line (Toivanen & Janhunen
   2013), against ``d ln|H| / dt = Omega tan(alpha)``.
 
-Prints a table and writes ``voltage_control.md`` (the numbers) and PNG
+Prints the tables and writes them (``voltage_control_<cases>.md``) and PNG
 figures to the output folder::
 
     python examples/voltage_control.py [-o results/voltage_control] [--hours 6] [--days 1] [--cases step,gusty,long]
