@@ -11,7 +11,7 @@ jax.config.update("jax_enable_x64", True)
 RESIDENT_LIMIT = 6 * 2**30
 """Bytes of resident memory above which the compiled functions of earlier modules are dropped.
 
-One pytest process compiles a few hundred solves. Without this, XLA aborted twice while
+Each pytest worker compiles a few hundred solves. Without this, XLA aborted twice while
 compiling late in the full suite, at the same test (the first compile of a Python voltage
 law), though that test passes with only its neighbours; with it the suite passed, at a peak
 of 6.1 GiB resident, so it is not the machine's memory running out, and which state of
