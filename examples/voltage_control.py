@@ -49,8 +49,7 @@ HOLD_GAIN = 20.0
 def momentum_angle(ds, cfg):
     """The angle (deg) of the angular momentum from the Sun line at each saved time."""
     p = model_from_config(cfg).params
-    ref = np.array([np.asarray(environment.reference_orbit(t, p.sun_distance, MU_SUN, p.gravity)[0])
-                    for t in ds.time.values])
+    ref = np.asarray(environment.reference_orbit(ds.time.values, p.sun_distance, MU_SUN, p.gravity)[0]).T
     sun = ref / np.linalg.norm(ref, axis=1)[:, None]
     h = ds.angular_momentum.values
     return np.degrees(np.arccos(np.sum(h * sun, axis=1) / np.linalg.norm(h, axis=1))), h, sun

@@ -15,8 +15,8 @@ Each pytest worker compiles a few hundred solves. Without this, XLA aborted twic
 compiling late in the full suite, at the same test (the first compile of a Python voltage
 law), though that test passes with only its neighbours; with it the suite passed, at a peak
 of 6.1 GiB resident, so it is not the machine's memory running out, and which state of
-XLA's the clear resets is not known. Modules that share a structure (tests/sails.py) still
-share its compile while the process stays below the limit."""
+XLA's the clear resets is not known. Modules on one worker that share a structure
+(tests/sails.py) still share its compile while the process stays below the limit."""
 
 
 def _resident_bytes():

@@ -141,9 +141,7 @@ def step_run():
     cfg = sail(**STEP)
     run = es.simulate(cfg)
     p = model_from_config(cfg).params  # gravity off: the Sun line turns as the sail flies on
-    orbit = [environment.reference_orbit(t, p.sun_distance, MU_SUN, 0.0) for t in run.time.values]
-    pos = np.array([np.asarray(x) for x, _ in orbit])
-    vel = np.array([np.asarray(v) for _, v in orbit])
+    pos, vel = (np.asarray(a).T for a in environment.reference_orbit(run.time.values, p.sun_distance, MU_SUN, 0.0))
     dist = np.linalg.norm(pos, axis=1)[:, None]
     sun = pos / dist
     sun_rate = (vel - sun * np.sum(sun * vel, axis=1)[:, None]) / dist
@@ -179,6 +177,7 @@ def test_turning_the_sail_keeps_the_angular_momentum_along_the_wind(step_run):
     assert along[-1] - along[0] == pytest.approx(budget[-1], rel=0.05)
     assert np.max(np.abs(along - along[0] - budget)) < 2e-5 * along[0]
     size = np.linalg.norm(h, axis=1)
+    assert abs(along[-1] / along[0] - 1.0) < 0.05 * abs(size[-1] / size[0] - 1.0)
     assert size[-1] / size[0] - 1.0 == pytest.approx(np.cos(np.radians(30.0)) / np.cos(np.radians(31.0)) - 1.0,
                                                      rel=0.1)
     # so the sail spins up: measured +4.6e-5 rad/s mean from 1500 s on, against +4.1e-5 for a
