@@ -832,7 +832,7 @@ _DENSITY_RANGE = (100.0, 25000.0)
 def _density_warning(cfg: Config, section: str, material: str, rho: float) -> str:
     """A warning if a tether's implied material density is implausible, else ''."""
     sec = cfg._sections[section]
-    area = math.pi * sec["radius"] ** 2
+    area = math.pi * sec["radius"] * sec["radius"]  # inf, not OverflowError, for a huge radius
     density = sec["linear_density"] / area if area > 0 else math.inf  # radius**2 may underflow
     lo, hi = _DENSITY_RANGE
     if lo <= density <= hi:

@@ -13,7 +13,7 @@ import string
 
 import pytest
 import tomli_w
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from esail_jax import config as C
@@ -332,6 +332,7 @@ def _check_outcome(capsys, argv, dotted):
 
 @PROPERTY
 @given(dotted=st.sampled_from(KEYS), value=GARBAGE)
+@example(dotted="main_tether.radius", value=1.3407807929942597e154)  # radius**2 overflowed the density check
 def test_garbage_value_in_a_file_is_accepted_or_refused_naming_the_key(tmp_path, capsys, dotted, value):
     section, name = dotted.split(".")
     path = tmp_path / "garbage.toml"
