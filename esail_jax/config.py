@@ -461,18 +461,6 @@ def _deploy_direction(v):
     return None
 
 
-@_rule("deployment.enabled", "initial.state",
-       doc="A deploying sail starts unstretched (initial.state = 'unstretched').")
-def _deploy_start(v):
-    if v["deployment"]["enabled"] and v["initial"]["state"] != "unstretched":
-        return (
-            f"initial.state = {v['initial']['state']!r} with deployment.enabled = true: a deploying sail "
-            "starts unstretched; set initial.state = 'unstretched' (the default, 'equilibrium', is a steady "
-            "spin at a fixed length)"
-        )
-    return None
-
-
 @_rule("deployment.enabled", "solver.method",
        doc="A deploying sail is integrated by an explicit method (the Rosenbrock-W methods do not "
            "model the reels yet).")

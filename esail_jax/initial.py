@@ -13,7 +13,7 @@ import optimistix as optx
 
 from . import tether
 from .constants import MU_SUN
-from .dynamics import State, ends
+from .dynamics import State, ends, main_stiffness
 from .system import chain_forces, nodes, scatter
 
 
@@ -32,6 +32,13 @@ def initial_omega(system):
     return jnp.array([0.0, 0.0, 1.0]) * orbital + p.spin_rate * x_b
 
 
+def _radial_directions(system):
+    """Unit vectors (3, m) from the spin axis along each main tether at t = 0."""
+    _, y_b, z_b = body_axes(system.params.sail_angle)
+    th = 2.0 * jnp.pi * jnp.arange(system.structure.count) / system.structure.count
+    return jnp.cos(th)[None, :] * y_b[:, None] + jnp.sin(th)[None, :] * z_b[:, None]
+
+
 def _radial_positions(system, stretch_main):
     """Coordinates q (3, n) with straight radial main tethers and straight aux chords.
 
@@ -41,8 +48,7 @@ def _radial_positions(system, stretch_main):
     s, p = system.structure, system.params
     x_b, y_b, z_b = body_axes(p.sail_angle)
     hub_pts = jnp.stack([jnp.zeros(3), system.d * x_b, y_b, z_b], axis=1)
-    th = 2.0 * jnp.pi * jnp.arange(s.count) / s.count
-    radial = jnp.cos(th)[None, :] * y_b[:, None] + jnp.sin(th)[None, :] * z_b[:, None]  # (3, m)
+    radial = _radial_directions(system)
     arc = jnp.cumsum(system.l0_main, axis=1)  # (m, Ne) arc length of nodes 1..Ne
     dist = p.hub_radius + stretch_main(arc)
     main = p.spin_plane_offset * x_b[:, None, None] + dist[None] * radial[:, :, None]
@@ -74,11 +80,16 @@ def unstretched(system):
     (their coordinates are unused until they are released).
     """
     q = _radial_positions(system, lambda arc: arc)
-    qd = rigid_velocity(q, initial_omega(system))
+    return State(q, rigid_velocity(q, initial_omega(system)) * _deployed(system))
+
+
+def _deployed(system):
+    """Coordinate mask (n,): 0 for main-tether nodes still on a deployment reel, 1 elsewhere."""
     s = system.structure
+    mask = jnp.ones(s.n_points)
     if s.deployment:
-        qd = qd.at[:, 4 : 4 + s.count * s.main_elements].multiply(jnp.tile(system.node_active[1:], s.count))
-    return State(q, qd)
+        mask = mask.at[4 : 4 + s.count * s.main_elements].set(jnp.tile(system.node_active[1:], s.count))
+    return mask
 
 
 def _tether_forces(q, system):
@@ -87,7 +98,7 @@ def _tether_forces(q, system):
     ph, main, aux = nodes(q, s, system.anchor_coeffs, system.active)
     sw = system.smooth_width
     rest = lambda c: (*ends(c), *ends(jnp.zeros_like(c)))
-    f_main = chain_forces(*tether.internal_forces(*rest(main), system.l0_main, system.ea_main, 0.0, sw))
+    f_main = chain_forces(*tether.internal_forces(*rest(main), *main_stiffness(system), 0.0, sw))
     f_aux = jnp.zeros_like(aux)
     if s.aux:
         f_aux = chain_forces(*tether.internal_forces(*rest(aux), system.l0_aux, system.ea_aux, 0.0, sw))
@@ -102,29 +113,34 @@ def equilibrium(system, *, rtol=1e-10, atol=1e-10, max_steps=100):
     spin plane through the hub CM), with Levenberg-Marquardt from the analytic
     tension of a spinning tether with tip mass and a slightly bowed aux guess
     (a straight unstretched aux chord has no transverse stiffness).
-    Then adds the rigid-rotation velocities.
+    Then adds the rigid-rotation velocities. A deploying sail: the part
+    deployed in ``system``'s segment, the nodes on the reels held at their
+    anchors, moving with the reel while it pays out (:func:`_paying_out`).
     """
     s, p = system.structure, system.params
     w = p.spin_rate
     ea = system.ea_main
-    length = p.main_length
+    # a deploying sail: its deployed length, and remote units carrying the stowed aux tether
+    length = jnp.sum(system.l0_main[0]) if s.deployment else p.main_length
+    aux_length = jnp.sum(system.l0_aux[0]) if s.deployment else p.aux_length
+    ru_mass = system.ru_mass[0]
     r_tip = p.hub_radius + length
     rho = p.main_linear_density
 
     def stretch(arc):
         # tension T(r) = w^2 [m_ru r_tip + rho (r_tip^2 - r^2)/2]; d(ext)/ds = T/EA
         r = p.hub_radius + arc
-        tens = w**2 * (p.remote_unit_mass * r_tip + 0.5 * rho * (r_tip**2 - r**2))
+        tens = w**2 * (ru_mass * r_tip + 0.5 * rho * (r_tip**2 - r**2))
         dens = tens / ea
         # cumulative elongation by the trapezoid rule on the element grid
         seg = jnp.diff(jnp.concatenate([jnp.zeros_like(arc[:, :1]), arc], axis=1), axis=1)
-        mid = jnp.concatenate([w**2 * (p.remote_unit_mass * r_tip + 0.5 * rho * (r_tip**2 - p.hub_radius**2)) / ea
+        mid = jnp.concatenate([w**2 * (ru_mass * r_tip + 0.5 * rho * (r_tip**2 - p.hub_radius**2)) / ea
                                * jnp.ones_like(arc[:, :1]), dens], axis=1)
         ext = jnp.cumsum(0.5 * (mid[:, 1:] + mid[:, :-1]) * seg, axis=1)
         return arc + ext
 
     q0 = _radial_positions(system, stretch)
-    force_scale = w**2 * (p.remote_unit_mass + rho * length) * r_tip
+    force_scale = w**2 * (ru_mass + rho * length) * r_tip
     x_b, _, _ = body_axes(p.sail_angle)
     if s.aux:
         # bow the aux interior nodes outwards by the sag of an elastic string
@@ -134,25 +150,47 @@ def equilibrium(system, *, rtol=1e-10, atol=1e-10, max_steps=100):
         out = _unit_cols(mid - p.spin_plane_offset * x_b[:, None, None])
         frac = jnp.arange(1, s.aux_elements) / s.aux_elements
         load = p.aux_linear_density * w**2 * r_tip
-        sag = (3.0 * load * p.aux_length**4 / (64.0 * system.ea_aux)) ** (1.0 / 3.0)
+        sag = (3.0 * load * aux_length**4 / (64.0 * system.ea_aux)) ** (1.0 / 3.0)
         bow = sag * 4.0 * frac * (1.0 - frac)
         inner = aux[:, :, 1:-1] + out * bow[None, None, :]
         q0 = q0.at[:, 4 + s.count * s.main_elements :].set(inner.reshape(3, -1))
 
     def residual(free, args):
         # hub CM at the origin on the spin axis: the spin-plane projection of
-        # every coordinate (u, v included) gives the centripetal geometry
-        system, hub_pts, x_b, w, force_scale = args
+        # every coordinate (u, v included) gives the centripetal geometry;
+        # nodes still on a reel stay where they are (at their anchor)
+        system, hub_pts, x_b, w, force_scale, pinned, r_tip = args
         q = jnp.concatenate([hub_pts, free], axis=1)
         perp = q - x_b[:, None] * (x_b @ q)[None, :]
         centrifugal = w**2 * system.mass_action(perp)
-        r = _tether_forces(q, system) + centrifugal
-        return r[:, 4:] / force_scale
+        r = (_tether_forces(q, system) + centrifugal)[:, 4:] / force_scale
+        deployed = _deployed(system)[4:]
+        return deployed * r + (1.0 - deployed) * (free - pinned) / r_tip
 
-    args = (system, q0[:, :4], x_b, w, force_scale)
+    args = (system, q0[:, :4], x_b, w, force_scale, q0[:, 4:], r_tip)
     free = _root(residual, jax.lax.stop_gradient(q0[:, 4:]), args, rtol, atol, max_steps)
     q = jnp.concatenate([q0[:, :4], free], axis=1)
-    return State(q, rigid_velocity(q, initial_omega(system)))
+    qd = rigid_velocity(q, initial_omega(system))
+    if s.deployment:
+        qd = qd + _paying_out(system)
+    return State(q, qd * _deployed(system))
+
+
+def _paying_out(system):
+    """Velocities (3, n) of a steady reel-out: the deployed tether moving out at the reel speed.
+
+    The reel pays out at the root element, so every deployed main-tether
+    node moves radially at the reel speed (0 outside the reel-out), and the
+    auxiliary chords' interior nodes with the mean of their two remote units.
+    """
+    s = system.structure
+    speed = jnp.max(system.l0_main_rate)  # the root elements' growth (m/s)
+    radial = speed * _radial_directions(system)
+    cols = [jnp.zeros((3, 4)), jnp.repeat(radial, s.main_elements, axis=1)]
+    if s.aux:
+        chord = 0.5 * (radial + jnp.roll(radial, -1, axis=1))
+        cols.append(jnp.repeat(chord, s.aux_elements - 1, axis=1))
+    return jnp.concatenate(cols, axis=1)
 
 
 def _root(residual, x0, args, rtol, atol, max_steps):

@@ -16,12 +16,11 @@ Cases (all from the example TOML files next to this script):
   equilibrium (the default start; docs/model.md section 6);
 * section 3.4: the five ``control_*`` files (10 h, their reduced element
   counts, stated in each file);
-* section 3.5: ``deployment_1km_10km`` reduced to 4 tethers x 3 elements
-  reeled from 1 to 3 km (the full 12-tether, 10 km run is left to
-  ``reproduce_deployment.py``), with the rigid-sail momentum budget of the
-  full sail beside it.
+* section 3.5: ``deployment_1km_10km``, the paper's 12 tethers reeled out
+  from 1 to 10 km (10 h), with the rigid-sail momentum budget of
+  ``reproduce_deployment.py`` beside it.
 
-The full set costs about an hour on two cores; ``--only`` runs a subset
+The full set costs about half an hour on two cores; ``--only`` runs a subset
 (e.g. in two processes at once), and a later call without ``--only``
 loads what is there and renders the page. The rendered page embeds its
 numbers and each case's configuration fingerprint, so
@@ -53,22 +52,16 @@ DOC = HERE.parent / "docs" / "conclusions.md"
 PAPER_CASES = ("no_thrust", "sail_angle_0", "sail_angle_30", "type_I", "type_II", "type_III")
 CONTROL_CASES = ("control_hub_10m", "control_hub_100m", "control_hub_1km", "control_hub_10km",
                  "control_hub_remote_10km")
-DEPLOY_CASE = "deployment_reduced"
-DEPLOY_REDUCED = {"main_tether.count": 4, "main_tether.elements": 3, "deployment.final_length": 3000.0,
-                  "output.duration": 8000.0}
+DEPLOY_CASE = "deployment_1km_10km"
 CASES = PAPER_CASES + CONTROL_CASES + (DEPLOY_CASE,)
 ORBITAL_RATE = 1.99e-7  # rad/s at 1 au
 
 
 def case_config(name):
-    """The resolved config of a case (the example file, the reduction for the deployment)."""
+    """The resolved config of a case: its example file, without a progress bar."""
     import esail_jax as es
 
-    if name == DEPLOY_CASE:
-        cfg = es.load_config(HERE / "deployment_1km_10km.toml").replace(**DEPLOY_REDUCED)
-    else:
-        cfg = es.load_config(HERE / f"{name}.toml")
-    return cfg.replace(**{"output.progress": False})
+    return es.load_config(HERE / f"{name}.toml").replace(**{"output.progress": False})
 
 
 def fingerprint(cfg):
@@ -190,15 +183,13 @@ def control_numbers(r):
 
 
 def deployment_numbers(ds):
-    """Section 3.5: the reduced run against its rigid budget, and the full sail's budget."""
+    """Section 3.5: the deployment run against its rigid-sail budget."""
     import reproduce_deployment as rd
 
-    import esail_jax as es
-
     cfg = case_config(DEPLOY_CASE)
-    budget = rd.rigid_budget(cfg)
-    full_cfg = es.load_config(HERE / "deployment_1km_10km.toml")
-    full = rd.rigid_budget(full_cfg, dt=5.0)
+    budget = rd.rigid_budget(cfg, dt=5.0)
+    inertias = rd.spinning_inertia(cfg, rd.SPINS)
+    spinning = rd.rigid_budget(cfg, dt=5.0, final_inertia=(rd.SPINS, inertias))
     stop = budget["stop"]
     t, w_t, w_c = ds.time.values, ds.spin_rate.values, ds.hub_spin_rate.values
     during = t <= stop
@@ -210,13 +201,17 @@ def deployment_numbers(ds):
         "budget_spin_at_stop": budget["spin_at_stop"],
         "recovery_h": float((t[back[0]] - stop) / 3600.0) if back.size else float("nan"),
         "budget_recovery_h": budget["recovery_h"] if budget["recovery_h"] is not None else float("nan"),
+        "spinning_spin_at_stop": spinning["spin_at_stop"],
+        "spinning_recovery_h": spinning["recovery_h"] if spinning["recovery_h"] is not None else float("nan"),
+        "spinning_inertia_ratio": [float(inertias[0] / budget["inertia"][-1]),
+                                   float(inertias[-1] / budget["inertia"][-1])],
+        "momentum_at_stop_ratio": float(np.interp(stop, t, np.linalg.norm(ds.angular_momentum.values, axis=1))
+                                        / np.interp(stop, budget["t"], budget["momentum"])),
         "conservation_spin": float(budget["momentum"][0] / budget["inertia"][-1]),
         "hub_sail_gap_mean": float(gap.mean()),
         "hub_sail_gap_rms": _rms(gap),
         "min_tension_during": float(ds.tension_main_max.values[during].min()),
-        "full_spin_at_stop": full["spin_at_stop"],
-        "full_conservation_spin": float(full["momentum"][0] / full["inertia"][-1]),
-        "full_recovery_h": full["recovery_h"] if full["recovery_h"] is not None else float("nan"),
+        "slack_saves_during": int(np.sum(ds.slack_elements.values[during] > 0)),
     }
 
 
@@ -345,28 +340,33 @@ def rows(n):
             f"min root tension {_g(m['min_tension_main'])} N",
             _yes(ok(m)), "fig17_hub_control.png" if "remote" not in name else "fig18_hub_remote_control.png",
             "Reduced element counts (stated in each file)." if name == "control_hub_10m" else ""))
+    lo, hi = (100 * (r - 1) for r in d["spinning_inertia_ratio"])
     out.append((
         "3.5 Deployment: the spin drops while the tethers pay out",
         "the E-sail's spin falls with the growing length (conservation of angular momentum); the "
         "controls keep the hub's spin equal to the sail's (Fig 19a)",
-        f"reduced sail (4 x 1 -> 3 km): spin {d['spin_at_stop']:.5f} rad/s at the end of the reel-out "
-        f"(rigid budget {d['budget_spin_at_stop']:.5f}; conservation alone {d['conservation_spin']:.5f}); "
-        f"w_c - w_t mean {d['hub_sail_gap_mean']:.2g}, rms {d['hub_sail_gap_rms']:.2g} rad/s",
-        _yes(d["spin_at_stop"] < 0.004 and abs(d["spin_at_stop"] - d["budget_spin_at_stop"]) < 1e-4),
+        f"spin {d['spin_at_stop']:.5f} rad/s at the end of the reel-out (flat-sail budget "
+        f"{d['budget_spin_at_stop']:.5f}, with the spinning sail's inertia {d['spinning_spin_at_stop']:.5f}; "
+        f"conservation alone {d['conservation_spin']:.5f}); angular momentum {d['momentum_at_stop_ratio']:.4f} "
+        f"of the budget's; w_c - w_t mean {d['hub_sail_gap_mean']:.2g}, rms {d['hub_sail_gap_rms']:.2g} rad/s; "
+        f"{d['slack_saves_during']} saves with a slack element",
+        _yes(d["spin_at_stop"] < 0.004 and abs(d["spin_at_stop"] - d["spinning_spin_at_stop"]) < 2e-5),
         "fig19_deployment.png",
         "The controls do add angular momentum during the reel-out: the spin ends above what "
         "conservation alone gives (the paper's 'not able to increase the spin rate' is true of "
-        "the rate, not of the momentum)."))
+        f"the rate, not of the momentum). The flat-sail budget is high because the auxiliary chords bow "
+        f"out under their own centrifugal load: the spinning sail's inertia at 10 km is {lo:.1f}-{hi:.1f} % "
+        "above the flat sail's."))
     out.append((
         "3.5 Deployment: recovery once the reel-out stops",
         "the controls bring the spin back to w_des quickly after the deployment stops (Fig 19a, c, d)",
-        f"reduced sail back within 1 % of w_des {_g(d['recovery_h'])} h after the stop (budget "
-        f"{_g(d['budget_recovery_h'])} h); the full sail's budget (12 x 10 km): spin "
-        f"{d['full_spin_at_stop']:.5f} rad/s at the stop, back in {_g(d['full_recovery_h'])} h",
-        _yes(np.isfinite(d["recovery_h"]) and abs(d["recovery_h"] - d["budget_recovery_h"]) < 0.25),
+        f"back within 1 % of w_des {_g(d['recovery_h'])} h after the stop (flat-sail budget "
+        f"{_g(d['budget_recovery_h'])} h, with the spinning sail's inertia {_g(d['spinning_recovery_h'])} h)",
+        _yes(np.isfinite(d["recovery_h"]) and abs(d["recovery_h"] - d["spinning_recovery_h"]) < 0.25),
         "fig19_deployment.png",
-        "The full 12-tether 10 km deployment is not run here (reproduce_deployment.py runs it); its "
-        "rigid budget, which the reduced run follows to 1e-4 rad/s, gives the number."))
+        "Started from the spinning equilibrium at 1 km, already paying out at the reel speed "
+        "(model.md section 8); from the nominal-length start the tethers go slack and snap all "
+        "through the reel-out."))
     return out
 
 
@@ -395,11 +395,9 @@ def render(numbers):
         "saved every 60 s, from the spinning equilibrium (the default start, model.md section 6: "
         "from the nominal-length start the undamped hub tumbles). Dopri8, rtol = atol = 1e-8.",
         "- Section 3.4: the five `control_*` files, 10 h from the spinning equilibrium at 0.004 rad/s.",
-        f"- Section 3.5: `deployment_1km_10km` reduced to {DEPLOY_REDUCED['main_tether.count']} tethers x "
-        f"{DEPLOY_REDUCED['main_tether.elements']} elements reeled from 1 to "
-        f"{DEPLOY_REDUCED['deployment.final_length'] / 1000:g} km over "
-        f"{DEPLOY_REDUCED['output.duration']:g} s, with the rigid-sail momentum budget "
-        "(`reproduce_deployment.py`) of the reduced and of the full sail.",
+        "- Section 3.5: `deployment_1km_10km`: the 12 main tethers reeled out from 1 to 10 km at "
+        "0.5 m/s, 10 h with hub and remote-unit control, from the spinning equilibrium at 1 km "
+        "paying out at the reel speed, with the rigid-sail momentum budget (`reproduce_deployment.py`).",
         "",
         "| case | status | simulated (h) | steps (rejected) | wall (s) |",
         "| --- | --- | --- | --- | --- |",
@@ -416,7 +414,7 @@ def render(numbers):
         "## Reproduce",
         "",
         "```bash",
-        "python examples/paper_conclusions.py            # runs what is missing (about an hour on 2 cores)",
+        "python examples/paper_conclusions.py            # runs what is missing (about half an hour on 2 cores)",
         "```",
         "",
         "<!-- numbers",

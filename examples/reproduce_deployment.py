@@ -13,11 +13,15 @@ spin inertia ``J(L)`` as the tethers pay out (hub, reels, deployed main
 tethers, remote units with their stowed auxiliary tether, deployed
 auxiliary chords), and ``dH/dt = sat(k_c (w_des - w)) + m R sat(k_t (w_des
 - w))`` integrated with ``w = H / J(L)``: the spin at the end of the
-reel-out, its minimum, and when it is back within 1 % of ``w_des``.
+reel-out, its minimum, and when it is back within 1 % of ``w_des``. Then
+the same budget with the inertia of the model's own spinning sail at the
+final length once the reel-out stops (its spinning equilibrium, where the
+auxiliary chords bow outward), which is what the simulation follows.
 
-    python examples/reproduce_deployment.py                          # the paper's sail (long)
-    python examples/reproduce_deployment.py --count 4 --elements 5   # a reduced sail
+    python examples/reproduce_deployment.py                          # the paper's sail (~7 min on 2 cores)
+    python examples/reproduce_deployment.py --duration 3600          # the first hour
     python examples/reproduce_deployment.py --budget-only            # the rigid budget alone (seconds)
+    python examples/reproduce_deployment.py --load deployment_results/deployment.nc   # measure a run again
 """
 
 import argparse
@@ -27,6 +31,7 @@ import numpy as np
 
 import esail_jax as es
 import esail_jax.plot
+from esail_jax.config import load_config_text
 
 HERE = Path(__file__).resolve().parent
 
@@ -49,11 +54,35 @@ def spin_inertia(cfg, length):
     return j + m * ru * big_r**2
 
 
-def rigid_budget(cfg, dt=1.0):
+def spinning_inertia(cfg, spins):
+    """Spin inertia (kg m^2) of the sail at its final length in its spinning equilibrium at each of ``spins`` (rad/s).
+
+    The model's own sail (``esail_jax.initial``'s equilibrium, the tethers
+    stretched and the auxiliary chords bowed out by their centrifugal load),
+    where :func:`spin_inertia` is a flat sail of straight chords.
+    """
+    from esail_jax import initial, observables
+    from esail_jax.model import model_from_config
+    from esail_jax.system import assemble
+
+    out = []
+    for spin in spins:  # the spin is a traced parameter: one compile
+        still = cfg.replace(**{"deployment.enabled": False, "main_tether.length": cfg.deployment.final_length,
+                               "hub.spin_rate": float(spin), "environment.gravity": False})
+        built = model_from_config(still)
+        system = assemble(built.structure, built.params)
+        h = observables.angular_momentum(initial.start(system, "equilibrium"), system)
+        out.append(float(np.linalg.norm(h)) / float(spin))
+    return np.asarray(out)
+
+
+def rigid_budget(cfg, dt=1.0, final_inertia=None):
     """The rigid sail's spin under saturated control while the tethers pay out: a dict of arrays and numbers.
 
     ``H' = sat(k_c (w_des - w), tau_max) + m R sat(k_t (w_des - w), F_max)`` inside the
-    control window, ``w = H / J(L(t))``, explicit steps of ``dt`` s.
+    control window, ``w = H / J(L(t))``, explicit steps of ``dt`` s. ``final_inertia``
+    ``(spins, J)``, e.g. from :func:`spinning_inertia`, replaces ``J`` once the reel-out
+    has stopped: ``w`` then solves ``w J(w) = H``.
     """
     dep, c = cfg.deployment, cfg.control
     stop = dep.start + (dep.final_length - dep.initial_length) / dep.speed
@@ -65,8 +94,16 @@ def rigid_budget(cfg, dt=1.0):
     hub = c.mode in ("hub", "hub+remote")
     remote = c.mode == "hub+remote"
     control_stop = np.inf if c.stop is None else c.stop
-    for k in range(len(t) - 1):
+
+    def spin(k):
         w = h[k] / inertia[k]
+        if final_inertia is not None and t[k] >= stop:
+            for _ in range(6):  # J changes by a few % over the spins of interest: converges in a few
+                w = h[k] / np.interp(w, *final_inertia)
+        return w
+
+    for k in range(len(t) - 1):
+        w = spin(k)
         torque = 0.0
         if c.start <= t[k] < control_stop:
             if hub:
@@ -76,7 +113,7 @@ def rigid_budget(cfg, dt=1.0):
                 torque += cfg.main_tether.count * arm * np.clip(
                     c.gain_remote * (c.desired_spin_rate - w), -c.max_force, c.max_force)
         h[k + 1] = h[k] + dt * torque
-    w = h / inertia
+    w = np.array([spin(k) for k in range(len(t))])
     after = np.nonzero((t > stop) & (w >= 0.99 * c.desired_spin_rate))[0]
     return {
         "t": t, "length": length, "inertia": inertia, "momentum": h, "spin": w, "stop": stop,
@@ -85,15 +122,18 @@ def rigid_budget(cfg, dt=1.0):
     }
 
 
-def budget_lines(cfg, budget):
-    """The rigid budget as text."""
+SPINS = np.linspace(0.003, 0.005, 5)  # rad/s: the spins of the table of spinning_inertia
+
+
+def budget_lines(cfg, budget, spinning=None):
+    """The rigid budget as text; ``spinning`` ``(inertias, budget)``: the same with the spinning sail's inertia."""
     c = cfg.control
     need = float(budget["inertia"][-1] * c.desired_spin_rate)
     stop = budget["stop"]
     window = budget["t"] <= stop
     gained = float(budget["momentum"][window][-1] - budget["momentum"][0])
     rec = budget["recovery_h"]
-    return [
+    lines = [
         "rigid-sail budget:",
         f"  J(L): {budget['inertia'][0]:.4g} kg m^2 at {cfg.deployment.initial_length:g} m, "
         f"{budget['inertia'][-1]:.4g} at {cfg.deployment.final_length:g} m",
@@ -106,6 +146,18 @@ def budget_lines(cfg, budget):
         "  back within 1 % of w_des " + (f"{rec:.2f} h after the reel-out stops" if rec is not None
                                          else "not within the run"),
     ]
+    if spinning is None:
+        return lines
+    inertias, eq = spinning
+    rec = eq["recovery_h"]
+    return lines + [
+        f"with the spinning sail's inertia once the reel-out stops (its equilibrium at "
+        f"{cfg.deployment.final_length:g} m: J = {inertias[0]:.4g} .. {inertias[-1]:.4g} kg m^2 at "
+        f"{SPINS[0]:g} .. {SPINS[-1]:g} rad/s, {inertias[0] / budget['inertia'][-1]:.4f} .. "
+        f"{inertias[-1] / budget['inertia'][-1]:.4f} of the flat sail's):",
+        f"  spin at the end of the reel-out {eq['spin_at_stop']:.5f} rad/s; back within 1 % of w_des "
+        + (f"{rec:.2f} h after the reel-out stops" if rec is not None else "not within the run"),
+    ]
 
 
 def main():
@@ -115,6 +167,7 @@ def main():
     ap.add_argument("--duration", type=float, default=None, help="simulated seconds (default 10 h)")
     ap.add_argument("--out", default="deployment_results")
     ap.add_argument("--budget-only", action="store_true", help="print the rigid-sail budget and stop")
+    ap.add_argument("--load", type=Path, default=None, help="measure this run's NetCDF file instead of running")
     args = ap.parse_args()
     cfg = es.load_config(HERE / "deployment_1km_10km.toml")
     over = {"output.progress": False}
@@ -129,10 +182,16 @@ def main():
     if args.budget_only:
         print("\n".join(budget_lines(cfg, budget)))
         return
+    inertias = spinning_inertia(cfg, SPINS)
+    spinning = (inertias, rigid_budget(cfg, final_inertia=(SPINS, inertias)))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    ds = es.simulate(cfg)
-    es.write_dataset(ds, out / "deployment.nc")
+    if args.load:
+        ds = es.plot.load_run(args.load)
+        cfg = load_config_text(ds.attrs["config"])
+    else:
+        ds = es.simulate(cfg)
+        es.write_dataset(ds, out / "deployment.nc")
     es.plot.save(es.plot.overview(ds), out / "fig19_deployment.png")
     dep = cfg.deployment
     stop = dep.start + (dep.final_length - dep.initial_length) / dep.speed
@@ -147,13 +206,18 @@ def main():
         f"hub spin {w_c[during].min():.5f}..{w_c[during].max():.5f} rad/s; w_c - w_t: mean {gap.mean():.2e}, "
         f"rms {np.sqrt(np.mean(gap**2)):.2e}, max |.| {np.abs(gap).max():.2e} rad/s",
         f"minimum main tension during deployment "
-        f"{float(ds.tension_main_max.values[during].min()):.3e} N (largest along each tether)",
+        f"{float(ds.tension_main_max.values[during].min()):.3e} N (largest along each tether), root "
+        f"{float(ds.tension_main.values[during].min()):.3e} N; saves with a slack element: "
+        f"{int(np.sum(ds.slack_elements.values[during] > 0))} of {int(during.sum())}",
         f"sail spin at the end of the reel-out {float(np.interp(stop, t, w_t)):.5f} rad/s, minimum {w_t.min():.5f}",
+        f"angular momentum at the end of the reel-out "
+        f"{float(np.interp(stop, t, np.linalg.norm(ds.angular_momentum.values, axis=1))):.4g} N m s "
+        f"(rigid budget {float(np.interp(stop, budget['t'], budget['momentum'])):.4g})",
     ]
     reached = np.nonzero((t > stop) & (w_t >= 0.99 * cfg.control.desired_spin_rate))[0]
     lines.append("back within 1 % of w_des after the reel-out stops: "
                  + (f"{(t[reached[0]] - stop) / 3600:.2f} h" if reached.size else "not within the run"))
-    lines += budget_lines(cfg, budget)
+    lines += budget_lines(cfg, budget, spinning)
     text = "\n".join(lines)
     print(text)
     (out / "findings.txt").write_text(text + "\n")

@@ -61,7 +61,6 @@ def _nothing_written(folder, config):
 
 BIG = "1" + "0" * 400  # a TOML integer far beyond float range
 
-UNSTRETCHED = "[initial]\nstate = \"unstretched\"\n"  # a deploying sail must say so: the default start is the equilibrium
 
 BAD_TOML = [
     # (id, TOML text, fragments the one-line message must contain)
@@ -131,15 +130,15 @@ BAD_TOML = [
      ["control.stop = 50.0", "control.start = 100.0"]),
     ("empty control window", "[control]\nmode = 'hub'\nstart = 100.0\nstop = 100.0\n",
      ["control.stop = 100.0", "must be > control.start"]),
-    ("deployment reels in", "[deployment]\nenabled = true\ninitial_length = 5000.0\nfinal_length = 1000.0\n" + UNSTRETCHED,
+    ("deployment reels in", "[deployment]\nenabled = true\ninitial_length = 5000.0\nfinal_length = 1000.0\n",
      ["deployment.final_length = 1000.0", "deployment.initial_length = 5000.0", "deployment.speed = 0.5"]),
-    ("deployment without speed", "[deployment]\nenabled = true\nspeed = 0.0\n" + UNSTRETCHED,
+    ("deployment without speed", "[deployment]\nenabled = true\nspeed = 0.0\n",
      ["deployment.speed = 0.0", "deployment.final_length = 10000.0", "must be > 0"]),
     ("negative deployment speed", "[deployment]\nspeed = -0.5\n", ["deployment.speed", "must be >= 0"]),
-    ("implicit method for a deploying sail", "[deployment]\nenabled = true\n[solver]\nmethod = \"ros34pw2\"\n" + UNSTRETCHED,
+    ("implicit method for a deploying sail", "[deployment]\nenabled = true\n[solver]\nmethod = \"ros34pw2\"\n",
      ["solver.method = 'ros34pw2'", "deployment.enabled = true", "explicit"]),
     ("zero initial length", "[deployment]\ninitial_length = 0.0\n", ["deployment.initial_length", "> 0"]),
-    ("deployment after the run", "[deployment]\nenabled = true\nstart = 6e4\n" + UNSTRETCHED,
+    ("deployment after the run", "[deployment]\nenabled = true\nstart = 6e4\n",
      ["deployment.start = 60000.0", "output.duration", "after the run ends"]),
 ]
 

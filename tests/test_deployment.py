@@ -15,7 +15,7 @@ from esail_jax import dynamics, initial, observables
 from esail_jax.dynamics import State
 from esail_jax.deployment import deployment_length, deployment_segments, insert_node
 from esail_jax.model import model_from_config
-from esail_jax.system import assemble
+from esail_jax.system import assemble, nodes
 
 L0, L1, SPEED, START, DURATION = 100.0, 300.0, 1.0, 5.0, 215.0
 
@@ -33,9 +33,24 @@ def _config(**extra):
     })
 
 
+def _start(cfg, kind):
+    """The named start of ``cfg``'s deploying sail (on its first segment)."""
+    built = model_from_config(cfg)
+    _, segments = deployment_segments(built.structure, built.params, jnp.asarray(DURATION))
+    return initial.start(assemble(built.structure, built.params, _segment(segments, 0)), kind)
+
+
 @pytest.fixture(scope="module")
 def run():
-    return es.simulate(_config())
+    # the start is passed in, so that `paying_out` below reuses this compiled solve
+    return es.simulate(_config(), y0=_start(_config(), "unstretched"))
+
+
+@pytest.fixture(scope="module")
+def paying_out():
+    """The same sail reeled out from t = 0, started from its spinning equilibrium paying out."""
+    cfg = _config(**{"deployment.start": 0.0})
+    return es.simulate(cfg, y0=_start(cfg, "equilibrium"))
 
 
 @pytest.fixture(scope="module")
@@ -158,6 +173,79 @@ def test_run_conserves_angular_momentum_and_spins_down(run):
     assert float(run.spin_rate[-1]) < 0.25 * float(run.spin_rate[0])
 
 
-def test_deployment_refuses_equilibrium_start():
-    with pytest.raises(es.ConfigError, match="initial.state"):
-        model_from_config(_config(**{"initial.state": "equilibrium"}))
+@pytest.mark.parametrize("k", [0, 3])
+def test_equilibrium_start_of_a_deploying_sail(model, k):
+    """The spinning equilibrium of a part-deployed sail is a rigid rotation of the model's forces.
+
+    Before the reel-out (one element of 100 m deployed) and after the node
+    release (all three): at the equilibrium start every coordinate's
+    acceleration is the centripetal ``-w^2 P q`` of rigid spin about ``Xb``
+    (no thrust, gravity or control here), to 1e-7 of ``w^2 (r + L)``; the
+    root find's tolerance is 1e-10 of the force scale. The unstretched start
+    fails this by the whole centrifugal load (its tethers carry none).
+    Nodes still on the reel stay at their anchor, at rest.
+    """
+    structure, params, _, segments = model
+    seg = _segment(segments, k)
+    system = assemble(structure, params, seg)
+    y = initial.start(system, "equilibrium")
+    field = dynamics.vector_field(float(seg.t_ref), y, system)
+    x_b = initial.body_axes(params.sail_angle)[0]
+    perp = y.q - x_b[:, None] * (x_b @ y.q)[None, :]
+    w = float(params.spin_rate)
+    scale = w**2 * (1.0 + float(seg.length))
+    error = _deployed(system, field.qd + w**2 * perp)
+    assert float(jnp.max(jnp.abs(error))) < 1e-7 * scale
+    stretch = float(jnp.max(jnp.abs(_deployed(system, y.q - initial.unstretched(system).q))))
+    assert stretch > 1e-4 * float(seg.length)  # pre-stretched, not the unstretched start
+    reeled = 1.0 - initial._deployed(system)
+    anchors = jnp.repeat(y.q[:, :4] @ system.anchor_coeffs, structure.main_elements, axis=1)
+    n_main = structure.count * structure.main_elements
+    assert float(jnp.max(jnp.abs((y.q[:, 4 : 4 + n_main] - anchors) * reeled[4 : 4 + n_main]))) < 1e-12 * float(seg.length)
+    assert float(jnp.max(jnp.abs(y.qd * reeled))) == 0.0
+
+
+@pytest.mark.parametrize("k", [1, 2])
+def test_equilibrium_start_during_the_reel_out_is_paying_out(model, k):
+    """During the reel-out the equilibrium start moves with the reel: no snatch when it begins.
+
+    Every deployed node moves out radially at the reel speed on top of the
+    rigid spin, so the elements beyond the root keep their length (their
+    strain rate vanishes to round-off) and the root element's chord grows at
+    the reel speed, as its rest length does (1e-12 relative).
+    """
+    structure, params, _, segments = model
+    seg = _segment(segments, k)
+    system = assemble(structure, params, seg)
+    y = initial.start(system, "equilibrium")
+    assert float(seg.rate) == SPEED
+    _, main, _ = nodes(y.q, structure, system.anchor_coeffs, system.active)
+    _, main_d, _ = nodes(y.qd, structure, system.anchor_coeffs, system.active)
+    xa, xb = main[:, :, :-1], main[:, :, 1:]
+    va, vb = main_d[:, :, :-1], main_d[:, :, 1:]
+    chord = jnp.linalg.norm(xb - xa, axis=0)
+    growth = jnp.sum((xb - xa) * (vb - va), axis=0) / jnp.where(chord > 0, chord, 1.0)  # d|x_b - x_a|/dt
+    root = structure.main_elements - int(seg.active)
+    np.testing.assert_allclose(np.asarray(growth[:, root]), SPEED, rtol=1e-12)
+    assert np.max(np.abs(growth[:, root + 1 :]), initial=0.0) < 1e-12 * SPEED
+    assert np.max(np.abs(growth[:, :root]), initial=0.0) == 0.0  # on the reel
+
+
+def test_paying_out_start_keeps_the_tethers_taut(run, paying_out):
+    """From the paying-out equilibrium no element goes slack while the reels run; from the nominal length they do.
+
+    A reel-out that starts at full speed from a sail whose tethers are at
+    rest snatches them slack within a fraction of a second (their 0.5 %
+    stretch is paid out in 0.5 s); the paying-out start moves with the reel.
+    (The reels' abrupt stop at 200 s is a snatch too: the remote units fly on
+    and bounce, and the tethers are slack at the last saves of both runs.)
+    The run conserves angular momentum as the fixture's does (1e-6).
+    """
+    assert paying_out.attrs["status"] == "ok"
+    reeling = paying_out.time.values <= (L1 - L0) / SPEED
+    assert np.max(paying_out.slack_elements.values[reeling]) == 0.0
+    reeling = (run.time.values >= START) & (run.time.values <= START + (L1 - L0) / SPEED)
+    assert np.max(run.slack_elements.values[reeling]) > 0.0
+    h = paying_out.angular_momentum.values
+    assert np.max(np.linalg.norm(h - h[0], axis=1)) < 1e-6 * np.linalg.norm(h[0])
+    assert float(paying_out.tether_length_main[-1, 0]) == pytest.approx(L1, rel=1e-12)
