@@ -178,12 +178,9 @@ def main():
     if args.duration:
         over["output.duration"] = args.duration
     cfg = cfg.replace(**over)
-    budget = rigid_budget(cfg)
     if args.budget_only:
-        print("\n".join(budget_lines(cfg, budget)))
+        print("\n".join(budget_lines(cfg, rigid_budget(cfg))))
         return
-    inertias = spinning_inertia(cfg, SPINS)
-    spinning = (inertias, rigid_budget(cfg, final_inertia=(SPINS, inertias)))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     if args.load:
@@ -192,6 +189,9 @@ def main():
     else:
         ds = es.simulate(cfg)
         es.write_dataset(ds, out / "deployment.nc")
+    budget = rigid_budget(cfg)
+    inertias = spinning_inertia(cfg, SPINS)
+    spinning = (inertias, rigid_budget(cfg, final_inertia=(SPINS, inertias)))
     es.plot.save(es.plot.overview(ds), out / "fig19_deployment.png")
     dep = cfg.deployment
     stop = dep.start + (dep.final_length - dep.initial_length) / dep.speed

@@ -249,3 +249,39 @@ def test_paying_out_start_keeps_the_tethers_taut(run, paying_out):
     h = paying_out.angular_momentum.values
     assert np.max(np.linalg.norm(h - h[0], axis=1)) < 1e-6 * np.linalg.norm(h[0])
     assert float(paying_out.tether_length_main[-1, 0]) == pytest.approx(L1, rel=1e-12)
+
+
+def test_spinning_sail_inertia_against_the_flat_budget():
+    """``reproduce_deployment``'s two budgets: the spinning sail's inertia is the flat sail's plus its stretch and bow.
+
+    The deployment example's sail at a reduced final length (4 tethers of
+    2 elements, 2 km), in its spinning equilibrium at 0.0045 rad/s. Without
+    the auxiliary ring the only difference from the flat sail is the stretch
+    of the tethers, which moves the remote units (nearly all of the inertia)
+    out by their strain ``T / EA``: the inertia grows by ``2 T / EA`` to 10 %
+    (measured 4.08e-4 against 4.06e-4; linear elements integrate ``r^2``
+    exactly, and the tether's own mass, 1.5 % of the remote unit's, strains
+    less near the hub). With the ring its heavy chords bow outward under
+    their centrifugal load: +2.7 %, 66x the stretch (bound 20x).
+    """
+    import importlib.util
+    import sys
+    from pathlib import Path
+
+    examples = Path(__file__).resolve().parents[1] / "examples"
+    sys.path.insert(0, str(examples))
+    spec = importlib.util.spec_from_file_location("reproduce_deployment", examples / "reproduce_deployment.py")
+    rd = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(rd)
+
+    cfg = es.load_config(examples / "deployment_1km_10km.toml").replace(**{
+        "main_tether.count": 4, "main_tether.elements": 2, "deployment.final_length": 2000.0})
+    w, length = 0.0045, 2000.0
+    bare = cfg.replace(**{"aux_tether.enabled": False})
+    mt = bare.main_tether
+    tip_tension = w**2 * bare.remote_unit.mass * (bare.hub.radius + length)
+    strain = tip_tension / (mt.youngs_modulus * np.pi * mt.radius**2)
+    ratio = rd.spinning_inertia(bare, [w])[0] / rd.spin_inertia(bare, length)
+    assert abs((ratio - 1.0) / (2.0 * strain) - 1.0) < 0.1
+    ringed = rd.spinning_inertia(cfg, [w])[0] / rd.spin_inertia(cfg, length)
+    assert ringed - 1.0 > 20.0 * (ratio - 1.0)
