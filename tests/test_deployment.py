@@ -180,8 +180,9 @@ def test_equilibrium_start_of_a_deploying_sail(model, k):
     Before the reel-out (one element of 100 m deployed) and after the node
     release (all three): at the equilibrium start every coordinate's
     acceleration is the centripetal ``-w^2 P q`` of rigid spin about ``Xb``
-    (no thrust, gravity or control here), to 1e-7 of ``w^2 (r + L)``; the
-    root find's tolerance is 1e-10 of the force scale. The unstretched start
+    (no thrust, gravity or control here), to 1e-9 of ``w^2 (r + L)``
+    (measured 3e-14 and 2e-11; the root find's tolerance is 1e-10 of the
+    force scale). The unstretched start
     fails this by the whole centrifugal load (its tethers carry none).
     Nodes still on the reel stay at their anchor, at rest.
     """
@@ -195,7 +196,7 @@ def test_equilibrium_start_of_a_deploying_sail(model, k):
     w = float(params.spin_rate)
     scale = w**2 * (1.0 + float(seg.length))
     error = _deployed(system, field.qd + w**2 * perp)
-    assert float(jnp.max(jnp.abs(error))) < 1e-7 * scale
+    assert float(jnp.max(jnp.abs(error))) < 1e-9 * scale
     stretch = float(jnp.max(jnp.abs(_deployed(system, y.q - initial.unstretched(system).q))))
     assert stretch > 1e-4 * float(seg.length)  # pre-stretched, not the unstretched start
     reeled = 1.0 - initial._deployed(system)
