@@ -5,12 +5,18 @@ sail_angle_30, type_I, type_II, type_III), writes each result as NetCDF, draws
 the paper's Figs 6, 7, 9-12 and 14-16 as PNG, and prints (and writes to
 findings.txt) a table of the numbers behind the paper's statements.
 
-The TOML files hold the paper's full case (10 + 4 elements, 15 h). By default
-this script runs a REDUCED discretisation and duration (4 main / 2 aux
-elements, 1 h) so it finishes on a workstation; pass ``--elements 10
---aux-elements 4 --duration 54000 --save-interval 60`` for the paper's case.
+The TOML files hold the paper's full case (12 x 10 main and 12 x 4 aux
+elements, 15 h, from the spinning equilibrium), and by default this script
+runs exactly that: five 15 h runs (type_II is sail_angle_30's case and runs
+once), about 18 minutes on a 2-core machine. A run whose configuration
+matches a NetCDF file already in ``--out`` is loaded instead of rerun, so a
+second call only redraws (``paper_conclusions.py`` runs the same cases:
+``--out results/conclusions`` reuses its runs). ``--reduced`` runs 4 main / 2 aux elements for
+1 h instead (a few minutes); ``--elements``, ``--duration`` etc. override
+single settings.
 
-    python examples/reproduce_paper.py                       # reduced, all runs
+    python examples/reproduce_paper.py                       # the paper's cases
+    python examples/reproduce_paper.py --reduced             # a quick look
     python examples/reproduce_paper.py --only no_thrust      # Figs 6-7 only
     python examples/reproduce_paper.py --count 4 --elements 2 --aux-elements 1 \\
         --duration 20 --save-interval 5 --out /tmp/paper_smoke   # smoke test
@@ -44,32 +50,50 @@ RUNS = {
 ORBITAL_RATE = 1.99e-7  # rad/s, the heliocentric orbital rate at 1 au
 
 
+REDUCED = {"elements": 4, "aux_elements": 2, "duration": 3600.0, "save_interval": 30.0}
+"""``--reduced``: the discretisation and duration of a quick look."""
+
+
 def parse_args(argv=None):
     p = argparse.ArgumentParser(
-        description="Reproduce the paper's sections 3.1-3.3 (reduced discretisation by default).",
+        description="Reproduce the paper's sections 3.1-3.3 (its full cases by default).",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
-    p.add_argument("--elements", type=int, default=4, help="finite elements per main tether (paper: 10)")
-    p.add_argument("--aux-elements", type=int, default=2, help="finite elements per auxiliary tether (paper: 4)")
-    p.add_argument("--duration", type=float, default=3600.0, help="simulated time, s (paper: 54000)")
-    p.add_argument("--save-interval", type=float, default=30.0, help="interval between saved samples, s")
-    p.add_argument("--count", type=int, default=12, help="number of main tethers (paper: 12)")
+    p.add_argument("--reduced", action="store_true",
+                   help="4 main / 2 aux elements for 1 h, saved every 30 s (the other options override)")
+    p.add_argument("--elements", type=int, default=None, help="finite elements per main tether (paper: 10)")
+    p.add_argument("--aux-elements", type=int, default=None, help="finite elements per auxiliary tether (paper: 4)")
+    p.add_argument("--duration", type=float, default=None, help="simulated time, s (paper: 54000)")
+    p.add_argument("--save-interval", type=float, default=None, help="interval between saved samples, s (files: 60)")
+    p.add_argument("--count", type=int, default=None, help="number of main tethers (paper: 12)")
     p.add_argument("--out", type=Path, default=Path("results/paper"), help="output directory")
     p.add_argument("--only", nargs="+", metavar="NAME", choices=list(RUNS),
                    help=f"run only these cases (of: {', '.join(RUNS)})")
-    return p.parse_args(argv)
+    args = p.parse_args(argv)
+    for key, value in (REDUCED if args.reduced else {}).items():
+        if getattr(args, key) is None:
+            setattr(args, key, value)
+    return args
 
 
 def reduced(cfg, args):
-    """The example config with this script's reduced discretisation and duration."""
-    return cfg.replace(**{
-        "main_tether.count": args.count,
-        "main_tether.elements": args.elements,
-        "aux_tether.elements": args.aux_elements,
-        "output.duration": args.duration,
-        "output.save_interval": args.save_interval,
-        "output.progress": False,
-    })
+    """The example config with the settings given on the command line (none: the paper's case)."""
+    keys = {"count": "main_tether.count", "elements": "main_tether.elements",
+            "aux_elements": "aux_tether.elements", "duration": "output.duration",
+            "save_interval": "output.save_interval"}
+    over = {dotted: getattr(args, name) for name, dotted in keys.items() if getattr(args, name) is not None}
+    return cfg.replace(**over, **{"output.progress": False})
+
+
+def obtain(cfg, path):
+    """The run of ``cfg``: loaded from ``path`` if that file holds a run of the same configuration, else None."""
+    if not path.exists():
+        return None
+    try:
+        ds = es.plot.load_run(path)
+    except es.plot.RunFileError:
+        return None
+    return ds if ds.attrs.get("config") == cfg.to_toml() else None
 
 
 # --------------------------------------------------------------------------
@@ -164,34 +188,46 @@ def main(argv=None):
     names = [n for n in RUNS if n in names]
     args.out.mkdir(parents=True, exist_ok=True)
 
+    first = reduced(es.load_config(HERE / f"{names[0]}.toml"), args)
+    mt = first.main_tether
     header = (
-        "Reproduction of Du, Zhu & Li (2021), sections 3.1-3.3 -- REDUCED discretisation: "
-        f"{args.count} main tethers x {args.elements} elements, {args.aux_elements} aux elements, "
-        f"{args.duration:g} s ({args.duration / 3600:.3g} h), saved every {args.save_interval:g} s "
-        "(paper: 12 x 10, 4 aux elements, 54000 s)"
+        "Reproduction of Du, Zhu & Li (2021), sections 3.1-3.3: "
+        f"{mt.count} main tethers x {mt.elements} elements, {first.aux_tether.elements} aux elements, "
+        f"{first.output.duration:g} s ({first.output.duration / 3600:.3g} h), saved every "
+        f"{first.output.save_interval:g} s (paper: 12 x 10, 4 aux elements, 54000 s)"
     )
     print(header)
     print(f"runs: {', '.join(names)}; output: {args.out}")
     print("(the first run compiles the model; runs sharing a structure reuse it)\n", flush=True)
 
-    results = {}
+    results, by_config = {}, {}
     for name in names:
         cfg = reduced(es.load_config(HERE / f"{name}.toml"), args)
-        print(f"[{name}] {RUNS[name]} ...", flush=True)
-        start = time.perf_counter()
-        ds = es.simulate(cfg, progress=False)
-        wall = time.perf_counter() - start
-        status = ds.attrs.get("status")
-        print(f"[{name}] status {status}: {ds.attrs.get('message')} "
-              f"({ds.attrs.get('num_steps')} steps, {wall:.1f} s wall)", flush=True)
-        if status != "ok":
-            print(f"[{name}] WARNING: run did not complete; figures show the part computed", flush=True)
         path = args.out / f"{name}.nc"
-        try:
-            es.write_dataset(ds, path)
-            print(f"[{name}] wrote {path}", flush=True)
-        except ImportError as err:  # h5netcdf without its h5py backend
-            print(f"[{name}] WARNING: could not write {path}: {err}", flush=True)
+        ds = by_config.get(cfg.to_toml())
+        if ds is not None:
+            print(f"[{name}] the same configuration as a run above: reused", flush=True)
+        else:
+            ds = obtain(cfg, path)
+            if ds is not None:
+                print(f"[{name}] loaded {path} (the same configuration)", flush=True)
+        if ds is None:
+            print(f"[{name}] {RUNS[name]} ...", flush=True)
+            start = time.perf_counter()
+            ds = es.simulate(cfg, progress=False)
+            wall = time.perf_counter() - start
+            status = ds.attrs.get("status")
+            print(f"[{name}] status {status}: {ds.attrs.get('message')} "
+                  f"({ds.attrs.get('num_steps')} steps, {wall:.1f} s wall)", flush=True)
+            if status != "ok":
+                print(f"[{name}] WARNING: run did not complete; figures show the part computed", flush=True)
+        by_config[cfg.to_toml()] = ds
+        if obtain(cfg, path) is None:
+            try:
+                es.write_dataset(ds, path)
+                print(f"[{name}] wrote {path}", flush=True)
+            except ImportError as err:  # h5netcdf without its h5py backend
+                print(f"[{name}] WARNING: could not write {path}: {err}", flush=True)
         if ds.sizes.get("time", 0) > 0:
             results[name] = ds
 
