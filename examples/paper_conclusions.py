@@ -71,18 +71,17 @@ def fingerprint(cfg):
 
 def obtain(name, results, run=True):
     """The case's Dataset: loaded from ``results/NAME.nc`` if its config matches, else run and written."""
+    import reproduce_paper
+
     import esail_jax as es
 
     cfg = case_config(name)
     path = results / f"{name}.nc"
+    ds = reproduce_paper.stored_run(cfg, path)
+    if ds is not None:
+        return ds
     if path.exists():
-        import xarray as xr
-
-        with xr.open_dataset(path, engine="h5netcdf") as stored:
-            ds = stored.load()
-        if ds.attrs.get("config") == cfg.to_toml():
-            return ds
-        print(f"[{name}] {path} holds another configuration: rerunning", flush=True)
+        print(f"[{name}] {path} holds no run of this configuration: rerunning", flush=True)
     if not run:
         return None
     print(f"[{name}] running {cfg.output.duration:g} s ...", flush=True)

@@ -102,18 +102,19 @@ def rigid_budget(cfg, dt=1.0, final_inertia=None):
                 w = h[k] / np.interp(w, *final_inertia)
         return w
 
+    w = np.empty_like(t)
     for k in range(len(t) - 1):
-        w = spin(k)
+        w[k] = spin(k)
         torque = 0.0
         if c.start <= t[k] < control_stop:
             if hub:
-                torque += np.clip(c.gain_hub * (c.desired_spin_rate - w), -c.max_torque, c.max_torque)
+                torque += np.clip(c.gain_hub * (c.desired_spin_rate - w[k]), -c.max_torque, c.max_torque)
             if remote:
                 arm = cfg.hub.radius + length[k]
                 torque += cfg.main_tether.count * arm * np.clip(
-                    c.gain_remote * (c.desired_spin_rate - w), -c.max_force, c.max_force)
+                    c.gain_remote * (c.desired_spin_rate - w[k]), -c.max_force, c.max_force)
         h[k + 1] = h[k] + dt * torque
-    w = np.array([spin(k) for k in range(len(t))])
+    w[-1] = spin(len(t) - 1)
     after = np.nonzero((t > stop) & (w >= 0.99 * c.desired_spin_rate))[0]
     return {
         "t": t, "length": length, "inertia": inertia, "momentum": h, "spin": w, "stop": stop,

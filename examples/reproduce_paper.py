@@ -76,7 +76,7 @@ def parse_args(argv=None):
     return args
 
 
-def reduced(cfg, args):
+def with_overrides(cfg, args):
     """The example config with the settings given on the command line (none: the paper's case)."""
     keys = {"count": "main_tether.count", "elements": "main_tether.elements",
             "aux_elements": "aux_tether.elements", "duration": "output.duration",
@@ -85,8 +85,8 @@ def reduced(cfg, args):
     return cfg.replace(**over, **{"output.progress": False})
 
 
-def obtain(cfg, path):
-    """The run of ``cfg``: loaded from ``path`` if that file holds a run of the same configuration, else None."""
+def stored_run(cfg, path):
+    """The run of ``cfg`` stored at ``path``, or None (no file, not a run file, or another configuration)."""
     if not path.exists():
         return None
     try:
@@ -188,7 +188,7 @@ def main(argv=None):
     names = [n for n in RUNS if n in names]
     args.out.mkdir(parents=True, exist_ok=True)
 
-    first = reduced(es.load_config(HERE / f"{names[0]}.toml"), args)
+    first = with_overrides(es.load_config(HERE / f"{names[0]}.toml"), args)
     mt = first.main_tether
     header = (
         "Reproduction of Du, Zhu & Li (2021), sections 3.1-3.3: "
@@ -202,16 +202,16 @@ def main(argv=None):
 
     results, by_config = {}, {}
     for name in names:
-        cfg = reduced(es.load_config(HERE / f"{name}.toml"), args)
+        cfg = with_overrides(es.load_config(HERE / f"{name}.toml"), args)
         path = args.out / f"{name}.nc"
-        ds = by_config.get(cfg.to_toml())
-        if ds is not None:
+        ds = stored_run(cfg, path)
+        stored = ds is not None
+        if stored:
+            print(f"[{name}] loaded {path} (the same configuration)", flush=True)
+        elif cfg.to_toml() in by_config:
+            ds = by_config[cfg.to_toml()]
             print(f"[{name}] the same configuration as a run above: reused", flush=True)
         else:
-            ds = obtain(cfg, path)
-            if ds is not None:
-                print(f"[{name}] loaded {path} (the same configuration)", flush=True)
-        if ds is None:
             print(f"[{name}] {RUNS[name]} ...", flush=True)
             start = time.perf_counter()
             ds = es.simulate(cfg, progress=False)
@@ -222,7 +222,7 @@ def main(argv=None):
             if status != "ok":
                 print(f"[{name}] WARNING: run did not complete; figures show the part computed", flush=True)
         by_config[cfg.to_toml()] = ds
-        if obtain(cfg, path) is None:
+        if not stored:
             try:
                 es.write_dataset(ds, path)
                 print(f"[{name}] wrote {path}", flush=True)

@@ -252,7 +252,7 @@ def test_paying_out_start_keeps_the_tethers_taut(run, paying_out):
     assert float(paying_out.tether_length_main[-1, 0]) == pytest.approx(L1, rel=1e-12)
 
 
-def test_spinning_sail_inertia_against_the_flat_budget():
+def test_spinning_sail_inertia_against_the_flat_budget(monkeypatch):
     """``reproduce_deployment``'s two budgets: the spinning sail's inertia is the flat sail's plus its stretch and bow.
 
     The deployment example's sail at a reduced final length (4 tethers of
@@ -265,15 +265,12 @@ def test_spinning_sail_inertia_against_the_flat_budget():
     less near the hub). With the ring its heavy chords bow outward under
     their centrifugal load: +2.7 %, 66x the stretch (bound 20x).
     """
-    import importlib.util
-    import sys
+    import importlib
     from pathlib import Path
 
     examples = Path(__file__).resolve().parents[1] / "examples"
-    sys.path.insert(0, str(examples))
-    spec = importlib.util.spec_from_file_location("reproduce_deployment", examples / "reproduce_deployment.py")
-    rd = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(rd)
+    monkeypatch.syspath_prepend(str(examples))
+    rd = importlib.import_module("reproduce_deployment")
 
     cfg = es.load_config(examples / "deployment_1km_10km.toml").replace(**{
         "main_tether.count": 4, "main_tether.elements": 2, "deployment.final_length": 2000.0})
