@@ -72,12 +72,17 @@ def insert_node(state, system, length, new_active):
     return State(place(state.q), place(state.qd))
 
 
+def first_system(structure, params, duration):
+    """The System of a deploying sail's first phase, on which its start is found (``duration``: the run's, s)."""
+    _, segments = deployment_segments(structure, params, duration)
+    return assemble(structure, params, jax.tree.map(lambda x: x[0], segments))
+
+
 def solve_deploying(model, y0=None) -> Solution:
     """:func:`esail_jax.simulate.solve` for a deploying sail: one solve per segment in a ``lax.scan``."""
     structure, params, controls, ts, options = model.structure, model.params, model.controls, model.ts, model.options
     bounds, segments = deployment_segments(structure, params, controls.duration)
-    first = jax.tree.map(lambda x: x[0], segments)
-    system0 = assemble(structure, params, first)
+    system0 = first_system(structure, params, controls.duration)
     if y0 is None:
         y0 = initial.start(system0, options.initial_state)
 

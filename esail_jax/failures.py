@@ -88,7 +88,8 @@ def finite_rows(obs, n):
     """(n,) whether every observable is finite at each of the ``n`` saved times."""
     finite = np.ones(n, bool)
     for v in obs.values():
-        finite &= np.all(np.isfinite(np.reshape(v, (n, -1))), axis=1)
+        v = np.asarray(v)
+        finite &= np.all(np.isfinite(v), axis=tuple(range(1, v.ndim)))
     return finite
 
 

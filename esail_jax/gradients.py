@@ -253,7 +253,7 @@ def observables_fn(
         raise TypeError(f"model must be a Config or a Structure, got {type(model).__name__}")
     if duration is not None:
         controls = eqx.tree_at(lambda c: c.duration, controls, jnp.asarray(duration, jnp.float64))
-    options = dataclasses.replace(options, adjoint=adjoint, progress=False, count_slack=True)
+    options = dataclasses.replace(options, adjoint=adjoint, count_slack=True)
     if max_steps is not None:
         options = dataclasses.replace(options, max_steps=int(max_steps))
     base = {}

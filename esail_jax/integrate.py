@@ -6,14 +6,16 @@ modes), gradients and tuning all integrate through :func:`integrate`. What
 is written once here: the solver table, the projected step (diffrax has no
 DAE solver, so every step ends with a projection onto the hub constraints),
 the step-size controller and its jump times, the save points, the
-non-finite event, the adjoint, the time chunks of a long run and the table
+non-finite event, the adjoint, the time chunks and step segments of a long run and the table
 of run outcomes (:data:`STATUS`).
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
+import importlib
 import math
 from collections.abc import Callable
 
@@ -49,15 +51,9 @@ class SolverOptions:
     adaptive: bool = True
     max_steps: int = 10_000_000
     initial_state: str = "unstretched"
-    progress: bool = False  # report to watch.Watch.on_step every WATCH_EVERY accepted steps
     adjoint: str = "checkpoint"  # a key of ADJOINTS
-    interruptible: bool = False  # end the solve at the next report after a stop request
+    interruptible: bool = False  # ask the host every WATCH_EVERY accepted steps whether to stop (esail_jax.watch)
     count_slack: bool = False  # count the elements' slack/taut transitions (Solution.crossings)
-
-    @property
-    def watched(self) -> bool:
-        """Whether the solve reports to the host (:mod:`esail_jax.watch`): to show progress or to stop on request."""
-        return self.progress or self.interruptible
 
 
 def _float64(x):
@@ -167,6 +163,14 @@ def chunk_ends(start: float, duration: float, interval: float | None) -> list[fl
     return ends + [duration]
 
 
+SEGMENT_STEPS = 1000
+"""A single run's solve takes at most this many steps per call (:func:`esail_jax.simulate.simulate`
+calls it again from where it stopped): between two calls, about a second apart on the paper's
+sail, the host draws the progress bar and acts on a stop request, with no callback from inside
+the compiled solve (which would keep it out of the compilation cache). Each call restarts the
+step-size controller at ``solver.dt0``, a few steps in a thousand."""
+
+
 def jump_times(structure, params):
     """Sorted times (s) where the control law switches (the step controller lands on them), or None.
 
@@ -188,23 +192,23 @@ def project_step(t0, t1, y0, y1, y_error, args, solver_state):
 
 
 WATCH_EVERY = 128
-"""A watched solve calls the host once per this many accepted steps (a host callback costs
-~0.2 ms on XLA:CPU, a step of the paper's sail ~2 ms: under 0.1 % of the run)."""
+"""An interruptible solve calls the host once per this many accepted steps (a host callback costs
+~0.2 ms on XLA:CPU, a step of the paper's sail ~1 ms: under 0.2 % of the run)."""
 
 
-def _ask_host(t0, t1, accepted):
+def _ask_host(accepted):
     """Whether to stop, from the host (:func:`esail_jax.watch.on_step`), every :data:`WATCH_EVERY` accepted steps.
 
-    ``t0``, ``t1``: the attempted step (s); ``accepted``: accepted steps so far.
-    The operands carry no tangent, so reverse- and forward-mode solves can hold it.
+    ``accepted``: accepted steps so far. The operand carries no tangent, so
+    reverse- and forward-mode solves can hold it.
     """
-    operands = jax.lax.stop_gradient((t0, t1, accepted))
+    accepted = jax.lax.stop_gradient(accepted)
     due = eqxi.nonbatchable(eqxi.unvmap_max(accepted) % WATCH_EVERY == 0)
     return jax.lax.cond(
         due,
-        lambda ops: io_callback(watch.on_step, jax.ShapeDtypeStruct((), jnp.bool_), *ops, ordered=False),
-        lambda ops: jnp.bool_(False),
-        operands,
+        lambda n: io_callback(watch.on_step, jax.ShapeDtypeStruct((), jnp.bool_), n, ordered=False),
+        lambda n: jnp.bool_(False),
+        accepted,
     )
 
 
@@ -247,7 +251,7 @@ def stepper(method: str, after: Callable, watched: bool = False, switches: Calla
         if watched or switches is not None:
             solver_state, extra = solver_state
         if watched:
-            stop = _ask_host(t0, t1, extra["accepted"])
+            stop = _ask_host(extra["accepted"])
         y1, y_error, dense_info, solver_state, result = base.step(
             self, terms, t0, t1, y0, args, solver_state, made_jump
         )
@@ -265,6 +269,31 @@ def stepper(method: str, after: Callable, watched: bool = False, switches: Calla
 
     name = f"{'Watched' if watched else 'Stepped'}{'Switching' if switches else ''}{base.__name__}"
     return type(name, (base,), {"init": init, "step": step})
+
+
+@contextlib.contextmanager
+def _input_checks_as_nan():
+    """While diffrax traces a solve, its run-time input checks give NaNs instead of calling the host.
+
+    ``diffeqsolve`` checks with ``equinox.error_if`` that ``(t1 - t0) dt0 >= 0``
+    and that the save times lie in ``[t0, t1]``; with traced times these are
+    host callbacks, which JAX's persistent compilation cache refuses
+    (:mod:`esail_jax.compilation`). The configuration guarantees both, and a
+    check that ever failed would still show: a NaN first step fails the
+    solve (every attempt rejected), NaN save times leave the saves
+    non-finite. Sets equinox's process default (``EQX_ON_ERROR``) for the
+    trace only, and only where it is the default ``raise``.
+    """
+    errors = importlib.import_module("equinox._errors")
+    old = getattr(errors, "EQX_ON_ERROR", None)
+    if old != "raise":
+        yield
+        return
+    errors.EQX_ON_ERROR = "nan"
+    try:
+        yield
+    finally:
+        errors.EQX_ON_ERROR = old
 
 
 def _nonfinite(t, y, args, **kwargs):
@@ -308,9 +337,9 @@ def integrate(
         switches: a module-level ``(t, y, args) -> bool array`` whose changes between
             accepted steps are counted (:func:`stepper`, :attr:`Solution.crossings`).
 
-    With ``options.progress`` or ``options.interruptible`` the solve reports
-    to the host every :data:`WATCH_EVERY` accepted steps (:mod:`esail_jax.watch`),
-    and ends (:data:`STOPPED`, the state at the end of that step saved) at
+    With ``options.interruptible`` the solve asks the host every
+    :data:`WATCH_EVERY` accepted steps whether to stop (:mod:`esail_jax.watch`;
+    sweeps and tuning, whose solves are not split in segments), and ends (:data:`STOPPED`, the state at the end of that step saved) at
     the first report after a stop is asked for (:func:`outcome`: ``interrupted``).
 
     Returns:
@@ -323,23 +352,24 @@ def integrate(
         controller = diffrax.ConstantStepSize()
     saveat = diffrax.SaveAt(subs=[diffrax.SubSaveAt(ts=ts, fn=observe_fn), diffrax.SubSaveAt(t1=True)],
                             solver_state=switches is not None)
-    solver = stepper(options.method, after, options.watched, switches)
+    solver = stepper(options.method, after, options.interruptible, switches)
     implicit = linearisation is not None and issubclass(solver, rosenbrock.RosenbrockW)
-    sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(field),
-        solver(linearisation=linearisation) if implicit else solver(),
-        t0=t0,
-        t1=t1,
-        dt0=controls.dt0,
-        y0=y0,
-        args=args,
-        saveat=saveat,
-        stepsize_controller=controller,
-        max_steps=options.max_steps,
-        event=diffrax.Event(_nonfinite) if stop_on_nonfinite else None,
-        adjoint=ADJOINTS[options.adjoint](),
-        throw=False,
-    )
+    with _input_checks_as_nan():
+        sol = diffrax.diffeqsolve(
+            diffrax.ODETerm(field),
+            solver(linearisation=linearisation) if implicit else solver(),
+            t0=t0,
+            t1=t1,
+            dt0=controls.dt0,
+            y0=y0,
+            args=args,
+            saveat=saveat,
+            stepsize_controller=controller,
+            max_steps=options.max_steps,
+            event=diffrax.Event(_nonfinite) if stop_on_nonfinite else None,
+            adjoint=ADJOINTS[options.adjoint](),
+            throw=False,
+        )
     obs, final = sol.ys
     out = Solution(obs, jax.tree.map(lambda x: x[0], final), sol.ts[1][0], sol.result, sol.stats)
     if switches is None:

@@ -64,7 +64,6 @@ def model_from_config(cfg, voltage_law=None) -> Model:
         adaptive=bool(sol.adaptive),
         max_steps=int(sol.max_steps),
         initial_state=cfg.initial.state,
-        progress=bool(out.progress),
     )
     controls = Controls(duration=out.duration, dt0=sol.dt0, rtol=sol.rtol, atol=sol.atol)
     return Model(

@@ -1,4 +1,4 @@
-"""Float64, in one place.
+"""Float64 and the compilation cache, in one place.
 
 The model needs double precision (positions of metres on top of a reference
 orbit of 1 au, strains of 1e-6). Importing the numerical core
@@ -7,11 +7,16 @@ on ``jax_enable_x64`` once, here; the entry points (:func:`esail_jax.simulate`,
 :func:`esail_jax.simulate.solve`, :func:`esail_jax.sweep`,
 :func:`esail_jax.gradients.observables_fn`) call :func:`require` so that a
 caller who turned it off again gets a clear error instead of float32 results.
+The same import turns on the persistent compilation cache
+(:func:`esail_jax.compilation.configure_cache`), before anything compiles.
 """
 
 import jax
 
+from . import compilation
+
 jax.config.update("jax_enable_x64", True)
+compilation.configure_cache()
 
 
 def require():

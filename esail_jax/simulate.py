@@ -1,12 +1,16 @@
-"""One run: config -> model -> one jitted solve per chunk -> Dataset.
+"""One run: config -> model -> one jitted solve per segment -> Dataset.
 
 Three layers: host-side validation and conversion
 (:func:`esail_jax.model.model_from_config`), one jitted solve whose
 continuous inputs are all traced (:func:`solve`, through the integration
 core :mod:`esail_jax.integrate`), and the host driver :func:`simulate`,
-which integrates in chunks, checks for numerical failures
-(:mod:`esail_jax.failures`), writes checkpoints, acts on signals and
-packages the saved observables into an ``xarray.Dataset``.
+which integrates in segments of at most
+:data:`~esail_jax.integrate.SEGMENT_STEPS` steps, and between them draws
+the progress bar, acts on signals, checks for
+numerical failures (:mod:`esail_jax.failures`) and writes checkpoints, then
+packages the saved observables into an ``xarray.Dataset``. The solve never
+calls the host, so JAX's persistent compilation cache keeps it for the next
+process (:mod:`esail_jax.compilation`).
 """
 
 import dataclasses
@@ -21,17 +25,18 @@ import numpy as np
 
 from . import config as config_mod
 from . import initial, precision
-from .deployment import solve_deploying
+from .compilation import CompileClock
+from .deployment import first_system, solve_deploying
 from .dynamics import State
 from .failures import FailureMonitor, settle
-from .integrate import STATUS, Solution, chunk_ends, integrate_system, outcome
+from .integrate import SEGMENT_STEPS, STATUS, Solution, chunk_ends, integrate_system, status_code
 from .model import Model, model_from_config
 from .progress import StepBar
 from .system import assemble
 from .watch import Watch, signals_caught
 from ._callable import make_callable
 
-__all__ = ["resume", "simulate", "solve"]
+__all__ = ["resume", "simulate", "solve", "start"]
 
 log = logging.getLogger(__name__)
 
@@ -55,6 +60,19 @@ def solve(model: Model, y0=None) -> Solution:
     return integrate_system(system, y0, c.start, c.duration, ts, options=model.options, controls=c)
 
 
+@eqx.filter_jit
+def start(model: Model) -> State:
+    """The state a run of ``model`` starts from at t = 0 (``model.options.initial_state``).
+
+    A deploying sail starts on its first phase's System. :func:`simulate`
+    computes it once and hands it to every segment's :func:`solve`, so the
+    segments share one compiled solve.
+    """
+    s = model.structure
+    system = first_system(s, model.params, model.controls.duration) if s.deployment else assemble(s, model.params)
+    return initial.start(system, model.options.initial_state)
+
+
 _STEP_COUNTS = ("num_steps", "num_accepted_steps", "num_rejected_steps")
 
 
@@ -62,13 +80,16 @@ class _Run:
     """What a run has computed so far, on the host: saved pieces, state, time, step counts, failures."""
 
     def __init__(self, cfg, model, y0, resume_from):
-        self.cfg, self.model, self.y0 = cfg, model, y0
+        self.cfg, self.y0 = cfg, y0
+        self.max_steps = model.options.max_steps
+        steps = min(SEGMENT_STEPS, self.max_steps)
+        self.model = dataclasses.replace(model, options=dataclasses.replace(model.options, max_steps=steps))
         self.ts = np.asarray(model.ts)
         self.duration = float(model.controls.duration)
         self.pieces, self.t_now, self.stats, self.wall0 = [], 0.0, np.zeros(3, np.int64), 0.0
         self.status, self.message = "ok", "the run completed"
         self.monitor = FailureMonitor(cfg)
-        self.first_chunk, self.compile_time = True, None  # measured by watched runs
+        self.clock, self.compile_before, self.segments = CompileClock(), 0.0, 0
         if resume_from is not None:
             self.t_now = float(resume_from.attrs["checkpoint_time"])
             self.y0 = State(jnp.asarray(resume_from["state_q"].values), jnp.asarray(resume_from["state_qd"].values))
@@ -76,39 +97,42 @@ class _Run:
             self.pieces.append((old.time.values, {k: old[k].values for k in old.data_vars}))
             self.stats += [int(resume_from.attrs[k]) for k in _STEP_COUNTS]
             self.wall0 = float(resume_from.attrs.get("wall_time", 0.0))
-            self.compile_time = resume_from.attrs.get("compile_time")
+            self.compile_before = float(resume_from.attrs.get("compile_time", 0.0))
             self.monitor.check(*self.pieces[0], stop=False)  # rebuild the slack clocks (and flags)
         self.started = time.perf_counter()
 
-    def started_integrating(self, t0, t1):
-        """The first report of the first chunk: record the compile time and say so (from the solve's callback)."""
-        self.compile_time = (self.compile_time or 0.0) + time.perf_counter() - t0
-        hint = " (Ctrl-C stops and keeps the result)" if self.model.options.interruptible else ""
-        log.info("esail: compiled in %.1f s; integrating t = %g .. %g s%s", self.compile_time, self.t_now, t1, hint)
+    @property
+    def compile_time(self):
+        """Seconds spent compiling (or loading compiled code) for this run, earlier parts of a resumed one included."""
+        return self.compile_before + self.clock.seconds
 
     @property
     def done(self):
         return self.status != "ok" or self.t_now >= self.duration * (1 - 1e-12)
 
     def advance(self, t1):
-        """Integrate the chunk ``[t_now, t1]`` (one call of the compiled :func:`solve`) and check it."""
+        """Integrate from ``t_now`` towards ``t1`` (s) for at most a segment's steps (one call of the
+        compiled :func:`solve`) and check what it saved."""
         chunk = eqx.tree_at(lambda m: (m.controls.start, m.controls.duration), self.model,
                             (jnp.asarray(self.t_now, jnp.float64), jnp.asarray(t1, jnp.float64)))
-        t0 = time.perf_counter()
-        if self.first_chunk and self.model.options.watched:
-            Watch.on_start = lambda: self.started_integrating(t0, t1)
-        sol = solve(chunk, self.y0)  # compiles on first use
-        Watch.on_start = None
-        self.first_chunk = False
+        with self.clock.timing():
+            if self.y0 is None:
+                self.y0 = start(self.model)
+            sol = solve(chunk, self.y0)  # compiles on first use (or loads it from the cache)
+        if not self.segments:
+            hint = " (Ctrl-C stops and keeps the result)" if Watch.wakeup_fd is not None else ""
+            log.info("esail: compiled in %.1f s; integrating t = %g .. %g s%s",
+                     self.compile_time, self.t_now, self.duration, hint)
+        self.segments += 1
         obs = jax.tree.map(np.asarray, sol.observables)
         self.stats += [int(sol.stats[k]) for k in _STEP_COUNTS]
         t_end, ts = float(sol.t_end), self.ts
         lo = ts > self.t_now * (1 + 1e-12) + 1e-12 if self.pieces else ts >= self.t_now - 1e-12
         keep = lo & (ts <= t_end * (1 + 1e-12) + 1e-12)
         times, piece = ts[keep], {k: v[keep] for k, v in obs.items()}
-        status = STATUS[int(outcome(sol.result))]
-        if status == "interrupted":
-            status = "ok"  # interrupt_if_asked names the signal
+        status = STATUS[int(status_code(sol.result))]
+        if status == "max_steps" and self.stats[0] < self.max_steps:
+            status = "ok"  # the segment's steps are done; the next call goes on from t_end
         kept, self.status, self.message = settle(times, piece, status, t_end, self.duration, self.monitor)
         times, piece = times[:kept], {k: v[:kept] for k, v in piece.items()}
         if self.status in ("slack", "constraint"):  # the run ends at the save that failed
@@ -132,8 +156,7 @@ class _Run:
         info = {"status": self.status, "message": self.message, "t_end": self.t_now,
                 **{k: int(v) for k, v in zip(_STEP_COUNTS, self.stats)},
                 "wall_time": self.wall0 + time.perf_counter() - self.started}
-        if self.compile_time is not None:
-            info["compile_time"] = float(self.compile_time)
+        info["compile_time"] = float(self.compile_time)
         return self.monitor.annotate(to_dataset(times, obs, self.model.structure, self.cfg, info))
 
 
@@ -143,66 +166,68 @@ def simulate(cfg=None, *, progress=None, y0=None, checkpoint=None, resume_from=N
 
     Arguments:
         cfg: a :class:`esail_jax.Config` (default: the paper's case).
-        progress: show a progress bar in simulated time with the step size,
-            the share of rejected steps and the time left (default: ``output.progress``).
+        progress: show a progress bar in simulated time with the mean step,
+            the share of rejected steps and the time left, redrawn after each
+            segment (default: ``output.progress``).
         y0: optional initial :class:`~esail_jax.dynamics.State`.
         checkpoint: path of a checkpoint file rewritten (atomically) after every
             ``output.checkpoint_interval`` simulated seconds and on a failure or
             interruption; removed when the run completes.
         resume_from: a checkpoint Dataset (:func:`esail_jax.load_checkpoint`) to continue.
         handle_signals: turn SIGINT/SIGTERM into a clean stop (status
-            ``interrupted``) instead of an exception: the running solve ends
-            within :data:`~esail_jax.integrate.WATCH_EVERY` steps (a host callback reads the stop flag,
-            :mod:`esail_jax.watch`), whatever ``output.checkpoint_interval``;
-            the compile time is then measured (``attrs["compile_time"]``).
-        stop_at: stop (status ``interrupted``) at the first chunk end at or after this time (s).
+            ``interrupted``) instead of an exception: the run ends at the end of
+            the running segment, whatever ``output.checkpoint_interval``.
+        stop_at: stop (status ``interrupted``) at the first segment end at or after this time (s).
         voltage_law: a callable ``law(inputs) -> (m,) V`` of :mod:`esail_jax.voltage`
             in place of ``voltage_control.mode`` (not saved in the result's config).
 
     The run is integrated in chunks of ``output.checkpoint_interval`` (one
-    chunk when unset), each a call of the same compiled :func:`solve`; a
-    run stopped at a chunk end and resumed repeats exactly the chunks of an
-    uninterrupted one, so its result is identical. A run stopped inside a
-    chunk (a signal) keeps every save up to the step it stopped at and
-    checkpoints the state there; resumed, it restarts the step-size
-    controller at that time, so it agrees with an uninterrupted run to the
-    solver tolerance rather than bitwise. The saved observables of each chunk go through the
-    failure checks of :mod:`esail_jax.failures` (``solver.slack_time``,
+    chunk when unset), and each chunk in segments: calls of the same
+    compiled :func:`solve` of at most
+    :data:`~esail_jax.integrate.SEGMENT_STEPS` steps, each going on from
+    where the last stopped with the step-size controller restarted at
+    ``solver.dt0``. Between two segments the progress bar is drawn and a
+    stop request acted on; ``solver.max_steps`` is checked there too (so a
+    run may overshoot it by less than a segment). The segments follow from
+    the configuration alone, so a run stopped at any segment end (a signal,
+    ``stop_at``, a checkpoint) and resumed repeats exactly the segments of an
+    uninterrupted one, and its result is identical. The saved observables
+    of each segment go through the failure checks of
+    :mod:`esail_jax.failures` (``solver.slack_time``,
     ``solver.constraint_tolerance``, ``solver.on_failure``).
 
     Returns:
         An ``xarray.Dataset``; ``attrs["status"]`` is one of
         :data:`esail_jax.integrate.STATUS` and ``attrs["message"]`` says what
-        and when. A failed run keeps the saved times it reached (for
-        ``slack`` and ``constraint``: up to the saved time that failed);
-        flagged conditions are in ``attrs["warnings"]``.
+        and when; ``attrs["compile_time"]`` is what compiling (or loading the
+        compiled solve from the cache) cost, s. A failed run keeps the saved
+        times it reached (for ``slack`` and ``constraint``: up to the saved
+        time that failed); flagged conditions are in ``attrs["warnings"]``.
     """
     from .results import write_checkpoint
 
     precision.require()
     cfg = config_mod.default_config() if cfg is None else cfg
     model = model_from_config(cfg, voltage_law)
-    options = dataclasses.replace(model.options, interruptible=bool(handle_signals))
-    if progress is not None:
-        options = dataclasses.replace(options, progress=bool(progress))
-    model = dataclasses.replace(model, options=options)
     run = _Run(cfg, model, y0, resume_from)
-    bar = StepBar(run.t_now, run.duration) if options.progress else None
-    Watch.on_step = None if bar is None else bar.step
+    show = cfg.output.progress if progress is None else progress
+    bar = StepBar(run.t_now, run.duration, steps=int(run.stats[1]), rejected=int(run.stats[2])) if show else None
     try:
         with signals_caught(handle_signals):
             for t1 in chunk_ends(run.t_now, run.duration, cfg.output.checkpoint_interval):
-                run.advance(t1)
-                run.interrupt_if_asked(stop_at)
+                while run.status == "ok" and run.t_now < t1 * (1 - 1e-12):
+                    run.advance(t1)
+                    if bar is not None:
+                        bar.update(run.t_now, int(run.stats[1]), int(run.stats[2]))
+                    run.interrupt_if_asked(stop_at)
                 resumable = run.status in ("ok", "interrupted", "max_steps")
                 if checkpoint is not None and resumable and not (run.done and run.status == "ok"):
                     write_checkpoint(run.dataset(), run.y0, run.t_now, checkpoint)
                 if run.status != "ok":
                     break
     finally:
-        Watch.on_step = None
         if bar is not None:
-            bar.close(run.t_now, int(run.stats[1]))
+            bar.close()
     if checkpoint is not None and run.status == "ok" and os.path.exists(checkpoint):
         os.remove(checkpoint)
     return run.dataset()

@@ -199,7 +199,6 @@ def plan_sweep(cfg: Config, vary: Mapping[str, Sequence], *, zip: bool = False, 
             break
     stacked = _stack([m.params for m in models])
     stacked_controls = _stack([m.controls for m in models])
-    options = dataclasses.replace(options, progress=False)
     return SweepPlan(cfg, keys, tuple(rows), bool(zip), mode, tuple(configs), structure, options,
                      stacked, stacked_controls, np.asarray(ts, float))
 

@@ -1,20 +1,20 @@
-"""The host side of a running solve: stop requests (SIGINT/SIGTERM) and per-step reports.
+"""Stop requests (SIGINT/SIGTERM) for running solves and the host code between them.
 
 A compiled diffrax solve holds the main thread until it returns, so a
-Python signal handler cannot run during it. A watched solve
-(:attr:`esail_jax.integrate.SolverOptions.watched`) calls :func:`on_step`
-on the host every :data:`esail_jax.integrate.WATCH_EVERY` accepted steps;
-that callback reports the step to :attr:`Watch.on_step` (a progress bar)
-and reads the pipe that the C-level signal handler writes to at once
-(``signal.set_wakeup_fd``), so a Ctrl-C ends the solve within a fraction
-of a second. Runs (:mod:`esail_jax.simulate`), sweeps
-(:mod:`esail_jax.sweep`) and tuning (:mod:`esail_jax.tune`) share it.
+Python signal handler cannot run during it. :func:`signals_caught` turns a
+signal into a stop request: a single run (:mod:`esail_jax.simulate`) checks
+it between its segments; the solves of sweeps (:mod:`esail_jax.sweep`) and
+tuning (:mod:`esail_jax.tune`), which are not split, are interruptible
+(:attr:`esail_jax.integrate.SolverOptions.interruptible`) and call
+:func:`on_step` on the host every :data:`esail_jax.integrate.WATCH_EVERY`
+accepted steps; it reads the pipe that the C-level signal handler writes to
+at once (``signal.set_wakeup_fd``), so a Ctrl-C ends the solve within a
+fraction of a second.
 """
 
 import os
 import signal
 import threading
-from collections.abc import Callable
 from contextlib import contextmanager
 
 import numpy as np
@@ -23,23 +23,17 @@ __all__ = ["Watch", "on_step", "signals_caught", "stop_requested"]
 
 
 class Watch:
-    """Process-wide state of the watched solves (class attributes).
+    """Process-wide state of the stop requests (class attributes).
 
-    ``stop``: once set, every watched solve ends at its next report.
+    ``stop``: once set, every interruptible solve ends at its next report.
     ``signal``: the name of the signal that asked for the stop (``None``: none).
     ``wakeup_fd``: the read end of the ``signal.set_wakeup_fd`` pipe, while
-    :func:`signals_caught` is active. ``on_start``: called once, from the
-    first step (the solve is compiled and integrating). ``on_step``: called
-    as ``on_step(t, dt, accepted)`` with each reported step attempt (start
-    and size, s) and the accepted steps of the solve so far (a rejected
-    attempt repeats the count).
+    :func:`signals_caught` is active.
     """
 
     stop = threading.Event()
     signal: str | None = None
     wakeup_fd: int | None = None
-    on_start: Callable[[], None] | None = None
-    on_step: Callable[[float, float, int], None] | None = None
 
 
 def stop_requested() -> bool:
@@ -53,13 +47,8 @@ def stop_requested() -> bool:
     return Watch.stop.is_set()
 
 
-def on_step(t0, t1, accepted):
-    """Host side of a watched solve's report (the step ``[t0, t1]`` s, after ``accepted`` steps): whether to stop."""
-    if Watch.on_start is not None:
-        notify, Watch.on_start = Watch.on_start, None
-        notify()
-    if Watch.on_step is not None:
-        Watch.on_step(float(t0), float(t1) - float(t0), int(accepted))
+def on_step(accepted):
+    """Host side of an interruptible solve's report (after ``accepted`` steps): whether to stop."""
     return np.bool_(stop_requested())
 
 

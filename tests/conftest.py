@@ -1,12 +1,20 @@
-"""Shared pytest setup: the model is float64 everywhere (docs/model.md), and compiled
-functions are dropped between test modules once the process holds too much memory."""
+"""Shared pytest setup: the model is float64 everywhere (docs/model.md), the suite's
+compiled executables are cached in a directory of its own, shared by its workers, and
+compiled functions are dropped between test modules once the process holds too much memory."""
 
 import os
+import tempfile
 
 import jax
 import pytest
 
 jax.config.update("jax_enable_x64", True)
+
+CACHE = os.path.join(tempfile.gettempdir(), f"esail-jax-tests-{os.environ.get('PYTEST_XDIST_TESTRUNUID', os.getpid())}")
+"""The persistent compilation cache of this run of the suite (esail_jax.compilation): empty at
+the start, so every run compiles what it first needs as a fresh machine does, and never the
+user's own cache. Set before esail_jax is imported, which reads it."""
+os.environ["ESAIL_JAX_CACHE"] = CACHE
 
 RESIDENT_LIMIT = 6 * 2**30
 """Bytes of resident memory above which the compiled functions of earlier modules are dropped.

@@ -131,8 +131,7 @@ def test_structural_flag_matches_what_a_key_changes(dotted):
     except C.ConfigError:
         pytest.skip(f"{dotted} = {new!r} is refused with this base config")
     changed = _shape(model) != _shape(model_from_config(base))
-    progress_only = dotted == "output.progress"  # changes the static options, not the model
-    assert changed == (key.structural or progress_only), (dotted, new)
+    assert changed == key.structural, (dotted, new)
 
 
 def test_derived_parameters_follow_their_inputs():

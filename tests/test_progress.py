@@ -1,4 +1,4 @@
-"""The run's progress bar (esail_jax.progress), fed the sampled step reports of a watched solve."""
+"""The run's progress bar (esail_jax.progress), fed the step counts after each segment of a run."""
 
 import io
 
@@ -14,26 +14,30 @@ def _bar(monkeypatch, **kw):
     return StepBar(0.0, 100.0, **kw), stream
 
 
-def test_reports_step_size_steps_and_rejections(monkeypatch):
-    """A report repeating the accepted count is a rejected attempt; the bar shows the last step size."""
+def test_reports_mean_step_steps_and_rejections(monkeypatch):
+    """The bar shows the mean accepted step of the last segment and the rejected share of all attempts."""
     bar, stream = _bar(monkeypatch, refresh=0.0)
-    for t, dt, n in ((0.0, 0.5, 0), (10.0, 0.4, 128), (10.0, 0.2, 128), (20.0, 0.3, 256)):
-        bar.step(t, dt, n)
-    assert (bar.steps, bar.repeats, bar.reports, bar.dt, bar.t) == (256, 1, 4, 0.3, 20.0)
+    for t, steps, rejected in ((10.0, 50, 10), (20.0, 90, 30)):
+        bar.update(t, steps, rejected)
+    assert (bar.steps, bar.rejected, bar.t) == (90, 30, 20.0)
+    assert abs(bar.dt - 10.0 / 40) < 1e-15
     bar.close()
     text = stream.getvalue()
-    assert "t = 20 / 100 s, dt = 0.3 s, 256 steps (~25% rejected)" in text and " 20%|" in text
+    assert "t = 20 / 100 s, dt = 0.25 s, 90 steps (25% rejected)" in text and " 20%|" in text
 
 
-def test_counts_add_up_across_solves(monkeypatch):
-    """Chunks and deployment segments are separate solves whose counts restart at 0: the bar adds them,
-    and its final draw shows where the run ended."""
-    bar, stream = _bar(monkeypatch, refresh=0.0)
-    for t, dt, n in ((0.0, 1.0, 0), (40.0, 1.0, 128), (50.0, 1.0, 0), (90.0, 1.0, 128)):
-        bar.step(t, dt, n)
-    assert bar.steps == 256
-    bar.close(100.0, 300)
-    assert "t = 100 / 100 s, dt = 1 s, 300 steps" in stream.getvalue()
+def test_a_resumed_run_counts_from_its_earlier_steps(monkeypatch):
+    """A bar started with a resumed run's counts takes its first mean step from them, not from zero."""
+    stream = io.StringIO()
+    import tqdm.auto
+
+    real = tqdm.auto.tqdm
+    monkeypatch.setattr(tqdm.auto, "tqdm", lambda *a, **k: real(*a, file=stream, **k))
+    bar = StepBar(50.0, 100.0, steps=1000, rejected=0, refresh=0.0)
+    bar.update(60.0, 1020, 0)
+    assert bar.dt == 0.5
+    bar.close()
+    assert "t = 60 / 100 s, dt = 0.5 s, 1020 steps (0% rejected)" in stream.getvalue()
 
 
 def test_draws_at_most_once_per_refresh(monkeypatch):
@@ -42,5 +46,12 @@ def test_draws_at_most_once_per_refresh(monkeypatch):
     draws = []
     monkeypatch.setattr(bar, "_draw", lambda: draws.append(bar.t))
     for k in range(1, 501):
-        bar.step(0.01 * k, 0.01, 128 * k)
-    assert draws == [0.01]
+        bar.update(0.1 * k, 10 * k, 0)
+    assert draws == [0.1]
+
+
+def test_nothing_reported_draws_nothing(monkeypatch):
+    """A run that failed before its first segment leaves no bar behind."""
+    bar, stream = _bar(monkeypatch)
+    bar.close()
+    assert bar.bar is None and stream.getvalue() == ""

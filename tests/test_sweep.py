@@ -39,15 +39,13 @@ SMOOTH = ("hub_omega_b", "thrust_b", "spin_rate", "tension_main", "energy")  # n
 
 
 @pytest.fixture(scope="module")
-def cache_dir(tmp_path_factory):
-    """A persistent compilation cache shared with the cluster workers (saves their compile)."""
-    path = str(tmp_path_factory.mktemp("jax_cache"))
-    old = (jax.config.jax_compilation_cache_dir, jax.config.jax_persistent_cache_min_compile_time_secs)
-    jax.config.update("jax_compilation_cache_dir", path)
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
-    yield path
-    jax.config.update("jax_compilation_cache_dir", old[0])
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", old[1])
+def cache_dir():
+    """The suite's persistent compilation cache (tests/conftest.py), shared with the cluster workers."""
+    from esail_jax import compilation
+
+    path = compilation.cache_directory()
+    assert path is not None
+    return path
 
 
 @pytest.fixture(scope="module")

@@ -1,0 +1,113 @@
+"""What starting and watching a run costs: the compile, the compilation cache, the segments.
+
+Two measurements of the same case (default: the paper's, 300 s simulated):
+
+* **compile and cache** -- ``esail_jax.simulate`` in three fresh processes:
+  the cache off, the cache empty (this compiles and writes it) and the
+  cache filled by the previous one; each reports the run's
+  ``attrs["compile_time"]`` (tracing, lowering and compiling, or loading)
+  and the process's wall time;
+* **segments** -- in this process, after compile: a run as ``simulate``
+  integrates it (segments of at most ``integrate.SEGMENT_STEPS`` steps,
+  progress bar and signal handling between them) against one solve of the
+  whole span, interleaved ``--repeats`` times; medians and their ratio.
+
+Written to ``results/bench_startup.txt`` (or ``--out``).
+
+    python benchmarks/bench_startup.py
+    python benchmarks/bench_startup.py --duration 60 --repeats 3
+"""
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+import jax
+
+from _table import write_table
+
+CHILD = """
+import json, sys, time
+t0 = time.perf_counter()
+import esail_jax as es
+cfg = es.default_config().replace(**json.loads(sys.argv[1]))
+ds = es.simulate(cfg, progress=False)
+print(json.dumps({"compile": ds.attrs["compile_time"], "wall": time.perf_counter() - t0,
+                  "steps": ds.attrs["num_steps"]}))
+"""
+
+
+def fresh_process(changes, cache):
+    """Run the case in a new Python process with ``ESAIL_JAX_CACHE=cache``: its compile time, wall time, steps."""
+    env = {**os.environ, "ESAIL_JAX_CACHE": cache}
+    out = subprocess.run([sys.executable, "-c", CHILD, json.dumps(changes)], env=env, check=True,
+                         capture_output=True, text=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--duration", type=float, default=300.0, help="simulated seconds (default 300)")
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--out", default="results/bench_startup.txt")
+    args = parser.parse_args()
+    changes = {"output.duration": args.duration, "output.save_interval": 10.0, "output.progress": False}
+
+    with tempfile.TemporaryDirectory() as cache:
+        starts = [("cache off", fresh_process(changes, "off")),
+                  ("cache empty", fresh_process(changes, cache)),
+                  ("cache filled", fresh_process(changes, cache))]
+
+    import esail_jax as es
+    from esail_jax.integrate import SEGMENT_STEPS
+    from esail_jax.model import model_from_config
+    from esail_jax.simulate import simulate, solve, start
+
+    cfg = es.default_config().replace(**changes)
+    model = model_from_config(cfg)
+    y0 = start(model)
+    jax.block_until_ready(solve(model, y0))  # compile both: one solve of the whole span (up to
+    simulate(cfg, progress=False, y0=y0)     # solver.max_steps) and the segments' solve
+    walls, steps = {"one solve": [], "segments": []}, {}
+    for _ in range(args.repeats):
+        t0 = time.perf_counter()
+        sol = jax.block_until_ready(solve(model, y0))
+        walls["one solve"].append(time.perf_counter() - t0)
+        steps["one solve"] = int(sol.stats["num_steps"])
+        t0 = time.perf_counter()
+        ds = simulate(cfg, progress=True, handle_signals=True, y0=y0)
+        walls["segments"].append(time.perf_counter() - t0)
+        steps["segments"] = int(ds.attrs["num_steps"])
+    med = {k: statistics.median(v) for k, v in walls.items()}
+
+    lines = [
+        f"esail_jax start-up and segments: paper default case, {args.duration:g} s simulated",
+        f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, JAX {jax.__version__}",
+        "",
+        "fresh processes, one after another:",
+        f"{'start':<14} {'compile s':>10} {'process wall s':>15} {'steps':>8}",
+    ]
+    for name, r in starts:
+        lines.append(f"{name:<14} {r['compile']:>10.1f} {r['wall']:>15.1f} {r['steps']:>8d}")
+    lines += [
+        "",
+        f"after compile, {args.repeats} interleaved repeats (segments of at most {SEGMENT_STEPS} steps, "
+        "progress bar and signals between them):",
+        f"{'variant':<10} {'median run s':>13} {'steps':>8} {'us/step':>9}",
+    ]
+    for name in ("one solve", "segments"):
+        lines.append(f"{name:<10} {med[name]:>13.3f} {steps[name]:>8d} {1e6 * med[name] / steps[name]:>9.1f}")
+    lines += ["", f"segments / one solve (medians): {med['segments'] / med['one solve']:.3f}",
+              f"all runs (s): one solve {', '.join(f'{w:.3f}' for w in walls['one solve'])}; "
+              f"segments {', '.join(f'{w:.3f}' for w in walls['segments'])}"]
+    write_table(lines, args.out)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,125 @@
+"""Compiling once (esail_jax.compilation): the persistent cache, its setting, and what keeps a solve cacheable."""
+
+import json
+import os
+import subprocess
+import sys
+
+import diffrax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from esail_jax import compilation
+from esail_jax.integrate import Controls, SolverOptions, integrate
+from sails import small_sail
+
+CHILD = """
+import json, sys
+import jax
+hits = []
+jax.monitoring.register_event_listener(lambda event, **kw: hits.append(event) if event.endswith("cache_hits") else None)
+import esail_jax as es
+ds = es.simulate(es.load_config(sys.argv[1]), progress=False)
+print(json.dumps({"hits": len(hits), "status": ds.attrs["status"], "steps": ds.attrs["num_steps"],
+                  "spin": ds.spin_rate.values.tolist(), "tension": ds.tension_main.values.ravel().tolist()}))
+"""
+
+
+def _fresh_process(path, cache):
+    """Simulate the config file ``path`` in a new Python process with ``ESAIL_JAX_CACHE=cache``: its report."""
+    env = {**os.environ, "ESAIL_JAX_CACHE": str(cache)}
+    env.pop("JAX_COMPILATION_CACHE_DIR", None)
+    out = subprocess.run([sys.executable, "-c", CHILD, str(path)], env=env, capture_output=True, text=True,
+                         timeout=600)
+    assert out.returncode == 0, out.stderr
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+@pytest.mark.slow
+def test_a_second_process_loads_the_compiled_run_from_the_cache(tmp_path):
+    """A fresh process compiles a run and writes its start (the default equilibrium's root find) and its
+    solve to the cache; the next one loads both (JAX's cache-hit events) and computes bitwise the same run. It would not if the solve held a
+    host callback (JAX refuses to cache those: diffrax's input checks, a watch inside the solve)."""
+    path, cache = tmp_path / "run.toml", tmp_path / "cache"
+    path.write_text(small_sail(**{"main_tether.count": 3, "main_tether.elements": 2, "aux_tether.elements": 1,
+                                  "output.duration": 4.0, "output.save_interval": 1.0,
+                                  "initial.state": "equilibrium"}).to_toml())
+    first = _fresh_process(path, cache)
+    written = sorted(name.split("-")[0] for name in os.listdir(cache) if name.endswith("-cache"))
+    assert first["status"] == "ok" and first["hits"] == 0
+    assert {"jit_solve", "jit_start"} <= set(written), written
+    second = _fresh_process(path, cache)
+    assert second["hits"] >= 2, second["hits"]
+    assert second["steps"] == first["steps"]
+    assert second["spin"] == first["spin"] and second["tension"] == first["tension"]
+
+
+@pytest.mark.parametrize("setting, jax_directory, expected", [
+    (None, None, compilation.default_directory()),
+    ("", None, compilation.default_directory()),
+    ("off", None, None), ("OFF", None, None), ("0", None, None), ("false", None, None), (" no ", None, None),
+    ("/data/xla", None, "/data/xla"),
+    ("~/xla", None, os.path.expanduser("~/xla")),
+    ("off", "/jax/own", "/jax/own"), (None, "/jax/own", "/jax/own"),
+])
+def test_the_setting_chooses_the_directory(setting, jax_directory, expected):
+    """``ESAIL_JAX_CACHE``: unset or empty, the user cache; off-words, none; a path, that path; a directory
+    the user gave JAX (``JAX_COMPILATION_CACHE_DIR``) is left alone."""
+    assert compilation.chosen_directory(setting, jax_directory) == expected
+
+
+def test_the_default_directory_is_the_users_cache():
+    assert compilation.default_directory().startswith(os.path.expanduser("~")) or "XDG_CACHE_HOME" in os.environ
+    assert compilation.default_directory().endswith(os.path.join("esail_jax", "xla"))
+
+
+def test_the_suite_runs_with_its_own_cache():
+    """tests/conftest.py points the cache at the suite's directory before esail_jax is imported."""
+    assert compilation.cache_directory() == os.environ["ESAIL_JAX_CACHE"]
+
+
+def _decay(t, y, args):
+    return -y
+
+
+def _unchanged(t0, t1, y0, y1, y_error, args, solver_state):
+    return y1, y_error, solver_state
+
+
+def _value(t, y, args):
+    return {"y": y}
+
+
+@pytest.mark.parametrize("dt0", [-0.1, 0.1])
+def test_a_failed_input_check_fails_the_solve(dt0):
+    """diffrax's run-time input checks give NaNs instead of a host callback: a negative first step (which
+    the configuration refuses) makes the step NaN, every attempt is rejected and the solve fails
+    (``max_steps``) rather than integrating backwards."""
+    options = SolverOptions(method="tsit5", max_steps=50)
+    controls = Controls(duration=1.0, dt0=dt0, rtol=1e-8, atol=1e-8)
+    sol = integrate(_decay, jnp.ones(3), None, 0.0, 1.0, jnp.linspace(0.0, 1.0, 3), _value,
+                    options=options, controls=controls, after=_unchanged)
+    if dt0 < 0:
+        assert sol.result != diffrax.RESULTS.successful and float(sol.t_end) < 1.0
+    else:
+        assert sol.result == diffrax.RESULTS.successful
+        np.testing.assert_allclose(sol.observables["y"][:, 0], np.exp(-np.linspace(0.0, 1.0, 3)), rtol=1e-7)
+
+
+class TestCompileClock:
+    def test_overlapping_spans_count_once(self):
+        clock = compilation.CompileClock()
+        clock.spans = [(0.0, 2.0), (1.0, 3.0), (5.0, 6.0), (5.5, 5.7)]
+        assert clock.seconds == 4.0
+
+    def test_it_records_a_compile(self):
+        import jax
+
+        clock = compilation.CompileClock()
+        with clock.timing():
+            jax.jit(lambda x: jnp.sin(x) * 3.0 + 1.5)(jnp.arange(7.0)).block_until_ready()
+        outside = clock.seconds
+        assert outside > 0.0
+        jax.jit(lambda x: jnp.cos(x) - 2.0)(jnp.arange(5.0)).block_until_ready()  # not timed
+        assert clock.seconds == outside
