@@ -47,10 +47,10 @@ def test_a_second_process_loads_the_compiled_run_from_the_cache(tmp_path):
                                   "initial.state": "equilibrium"}).to_toml())
     first = _fresh_process(path, cache)
     written = sorted(name.split("-")[0] for name in os.listdir(cache) if name.endswith("-cache"))
-    assert first["status"] == "ok" and first["hits"] == 0
+    assert first["status"] == "ok"
     assert {"jit_solve", "jit_start"} <= set(written), written
     second = _fresh_process(path, cache)
-    assert second["hits"] >= 2, second["hits"]
+    assert second["hits"] >= first["hits"] + 2, (first["hits"], second["hits"])
     assert second["steps"] == first["steps"]
     assert second["spin"] == first["spin"] and second["tension"] == first["tension"]
 

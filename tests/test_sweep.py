@@ -39,22 +39,12 @@ SMOOTH = ("hub_omega_b", "thrust_b", "spin_rate", "tension_main", "energy")  # n
 
 
 @pytest.fixture(scope="module")
-def cache_dir():
-    """The suite's persistent compilation cache (tests/conftest.py), shared with the cluster workers."""
-    from esail_jax import compilation
-
-    path = compilation.cache_directory()
-    assert path is not None
-    return path
-
-
-@pytest.fixture(scope="module")
 def cfg():
     return es.default_config().replace(**BASE)
 
 
 @pytest.fixture(scope="module")
-def result(cfg, cache_dir):
+def result(cfg):
     """6 members (3 angles x 2 spin rates) in blocks of 4: the second block is padded."""
     return sw.sweep(cfg, VARY, chunk_size=CHUNK, devices=jax.local_devices()[:1])
 
@@ -278,11 +268,11 @@ def test_four_devices_equal_one(result, tmp_path):
 
 
 @pytest.mark.slow
-def test_local_dask_cluster_equals_in_process(result, cfg, cache_dir):
-    """Two worker processes (LocalCluster, processes=True) run the blocks; results assembled in order."""
+def test_local_dask_cluster_equals_in_process(result, cfg):
+    """Two worker processes (LocalCluster, processes=True) run the blocks; results assembled in order.
+    The workers inherit the suite's compilation cache (ESAIL_JAX_CACHE, tests/conftest.py), so the second
+    loads what the first compiled."""
     distributed = pytest.importorskip("distributed")
-    os.environ["JAX_COMPILATION_CACHE_DIR"] = cache_dir
-    os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0"
     with distributed.LocalCluster(processes=True, n_workers=2, threads_per_worker=1,
                                   dashboard_address=None, host="127.0.0.1") as cluster, \
             distributed.Client(cluster) as client:
