@@ -15,8 +15,9 @@ Set it before the process first compiles: JAX reads it once.
 JAX refuses to cache an executable that calls the host, so the solves of
 single runs hold no host callback (:mod:`esail_jax.simulate` watches them
 between segments, and :func:`esail_jax.integrate.integrate` turns diffrax's
-run-time input checks into NaNs). Sweeps and tuning still report from
-inside their solves, so they compile in every process.
+run-time input checks into NaNs); nor do sweeps run without signal
+handling. ``esail sweep`` and tuning ask the host from inside their solves
+whether to stop, so they compile in every process.
 """
 
 from __future__ import annotations
@@ -74,6 +75,7 @@ _COMPILE_EVENTS = (
     "/jax/core/compile/jaxpr_to_mlir_module_duration",
     "/jax/core/compile/backend_compile_duration",
 )
+_CACHE_HIT = "/jax/compilation_cache/cache_hits"
 
 
 class CompileClock:
@@ -81,10 +83,12 @@ class CompileClock:
 
     Nested traces (a jitted function traced inside another) overlap, so the
     clock adds up the union of JAX's reported time spans, not their sum.
+    ``loaded`` counts the executables the blocks took from the persistent cache.
     """
 
     def __init__(self):
         self.spans: list[tuple[float, float]] = []
+        self.loaded = 0
         self._lock = threading.Lock()
 
     def _record(self, event, start, end, **kwargs):
@@ -92,14 +96,21 @@ class CompileClock:
             with self._lock:
                 self.spans.append((start, end))
 
+    def _count(self, event, **kwargs):
+        if event == _CACHE_HIT:
+            with self._lock:
+                self.loaded += 1
+
     @contextmanager
     def timing(self):
-        """Record the compile spans of the block."""
+        """Record the compile spans and cache hits of the block."""
         jax.monitoring.register_event_time_span_listener(self._record)
+        jax.monitoring.register_event_listener(self._count)
         try:
             yield self
         finally:
             jax.monitoring.unregister_event_time_span_listener(self._record)
+            jax.monitoring.unregister_event_listener(self._count)
 
     @property
     def seconds(self) -> float:

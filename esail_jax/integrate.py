@@ -6,8 +6,8 @@ modes), gradients and tuning all integrate through :func:`integrate`. What
 is written once here: the solver table, the projected step (diffrax has no
 DAE solver, so every step ends with a projection onto the hub constraints),
 the step-size controller and its jump times, the save points, the
-non-finite event, the adjoint, the time chunks and step segments of a long run and the table
-of run outcomes (:data:`STATUS`).
+non-finite event, the adjoint, the time chunks and step segments of a long
+run and the table of run outcomes (:data:`STATUS`).
 """
 
 from __future__ import annotations
@@ -15,7 +15,6 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import functools
-import importlib
 import math
 from collections.abc import Callable
 
@@ -284,7 +283,8 @@ def _input_checks_as_nan():
     non-finite. Sets equinox's process default (``EQX_ON_ERROR``) for the
     trace only, and only where it is the default ``raise``.
     """
-    errors = importlib.import_module("equinox._errors")
+    import equinox._errors as errors
+
     old = getattr(errors, "EQX_ON_ERROR", None)
     if old != "raise":
         yield
@@ -337,10 +337,11 @@ def integrate(
         switches: a module-level ``(t, y, args) -> bool array`` whose changes between
             accepted steps are counted (:func:`stepper`, :attr:`Solution.crossings`).
 
-    With ``options.interruptible`` the solve asks the host every
-    :data:`WATCH_EVERY` accepted steps whether to stop (:mod:`esail_jax.watch`;
-    sweeps and tuning, whose solves are not split in segments), and ends (:data:`STOPPED`, the state at the end of that step saved) at
-    the first report after a stop is asked for (:func:`outcome`: ``interrupted``).
+    With ``options.interruptible`` (sweeps and tuning, whose solves are not
+    split in segments) the solve asks the host every :data:`WATCH_EVERY`
+    accepted steps whether to stop (:mod:`esail_jax.watch`), and ends
+    (:data:`STOPPED`, the state at the end of that step saved) at the first
+    report after a stop is asked for (:func:`outcome`: ``interrupted``).
 
     Returns:
         A :class:`Solution`; ``throw=False``, so a failure is in ``result``.

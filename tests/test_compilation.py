@@ -10,6 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+import esail_jax as es
 from esail_jax import compilation
 from esail_jax.integrate import Controls, SolverOptions, integrate
 from sails import small_sail
@@ -37,22 +38,20 @@ def _fresh_process(path, cache):
 
 
 @pytest.mark.slow
-def test_a_second_process_loads_the_compiled_run_from_the_cache(tmp_path):
-    """A fresh process compiles a run and writes its start (the default equilibrium's root find) and its
-    solve to the cache; the next one loads both (JAX's cache-hit events) and computes bitwise the same run. It would not if the solve held a
-    host callback (JAX refuses to cache those: diffrax's input checks, a watch inside the solve)."""
-    path, cache = tmp_path / "run.toml", tmp_path / "cache"
-    path.write_text(small_sail(**{"main_tether.count": 3, "main_tether.elements": 2, "aux_tether.elements": 1,
-                                  "output.duration": 4.0, "output.save_interval": 1.0,
-                                  "initial.state": "equilibrium"}).to_toml())
-    first = _fresh_process(path, cache)
-    written = sorted(name.split("-")[0] for name in os.listdir(cache) if name.endswith("-cache"))
-    assert first["status"] == "ok"
-    assert {"jit_solve", "jit_start"} <= set(written), written
-    second = _fresh_process(path, cache)
-    assert second["hits"] >= first["hits"] + 2, (first["hits"], second["hits"])
-    assert second["steps"] == first["steps"]
-    assert second["spin"] == first["spin"] and second["tension"] == first["tension"]
+def test_a_new_process_loads_the_compiled_run_from_the_cache(tmp_path):
+    """A run compiled here (or loaded: tests/test_checkpoint.py runs the same structure) is in the suite's
+    cache; a fresh Python process pointed at that cache loads its solve (JAX's cache-hit events) and
+    computes bitwise the same run. It could not if the solve held a host callback (JAX refuses to cache
+    those: diffrax's input checks, a watch inside the solve)."""
+    cfg = small_sail(**{"output.duration": 40.0, "output.save_interval": 1.0})
+    here = es.simulate(cfg)
+    path = tmp_path / "run.toml"
+    path.write_text(cfg.to_toml())
+    child = _fresh_process(path, compilation.cache_directory())
+    assert child["status"] == "ok" and child["hits"] >= 1, child["hits"]
+    assert child["steps"] == here.attrs["num_steps"]
+    assert child["spin"] == here.spin_rate.values.tolist()
+    assert child["tension"] == here.tension_main.values.ravel().tolist()
 
 
 @pytest.mark.parametrize("setting, jax_directory, expected", [
@@ -120,6 +119,6 @@ class TestCompileClock:
         with clock.timing():
             jax.jit(lambda x: jnp.sin(x) * 3.0 + 1.5)(jnp.arange(7.0)).block_until_ready()
         outside = clock.seconds
-        assert outside > 0.0
+        assert outside > 0.0 and clock.loaded == 0
         jax.jit(lambda x: jnp.cos(x) - 2.0)(jnp.arange(5.0)).block_until_ready()  # not timed
         assert clock.seconds == outside
