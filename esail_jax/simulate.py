@@ -121,9 +121,9 @@ class _Run:
             sol = solve(chunk, self.y0)  # compiles on first use (or loads it from the cache)
         if not self.segments:
             hint = " (Ctrl-C stops and keeps the result)" if Watch.wakeup_fd is not None else ""
-            how = "loaded the compiled run from the cache" if self.clock.loaded else "compiled"
-            log.info("esail: %s in %.1f s; integrating t = %g .. %g s%s",
-                     how, self.compile_time, self.t_now, self.duration, hint)
+            cached = f" ({self.clock.loaded} loaded from the compilation cache)" if self.clock.loaded else ""
+            log.info("esail: compiled in %.1f s%s; integrating t = %g .. %g s%s",
+                     self.compile_time, cached, self.t_now, self.duration, hint)
         self.segments += 1
         obs = jax.tree.map(np.asarray, sol.observables)
         self.stats += [int(sol.stats[k]) for k in _STEP_COUNTS]
