@@ -13,7 +13,6 @@ import diffrax
 import jax
 import jax.numpy as jnp
 
-from . import initial
 from .dynamics import State
 from .integrate import Solution, integrate_system
 from .system import Segment, assemble, element_length
@@ -72,19 +71,16 @@ def insert_node(state, system, length, new_active):
     return State(place(state.q), place(state.qd))
 
 
-def first_system(structure, params, duration):
-    """The System of a deploying sail's first phase, on which its start is found (``duration``: the run's, s)."""
-    _, segments = deployment_segments(structure, params, duration)
+def first_system(structure, params, segments):
+    """The System of a deploying sail's first phase (``segments``: of :func:`deployment_segments`), where it starts."""
     return assemble(structure, params, jax.tree.map(lambda x: x[0], segments))
 
 
-def solve_deploying(model, y0=None) -> Solution:
-    """:func:`esail_jax.simulate.solve` for a deploying sail: one solve per segment in a ``lax.scan``."""
+def solve_deploying(model, y0) -> Solution:
+    """:func:`esail_jax.simulate.solve` for a deploying sail from ``y0``: one solve per segment in a ``lax.scan``."""
     structure, params, controls, ts, options = model.structure, model.params, model.controls, model.ts, model.options
     bounds, segments = deployment_segments(structure, params, controls.duration)
-    system0 = first_system(structure, params, controls.duration)
-    if y0 is None:
-        y0 = initial.start(system0, options.initial_state)
+    system0 = first_system(structure, params, segments)
 
     def piece(system, state, t0, t1):
         return integrate_system(system, state, t0, t1, jnp.clip(ts, t0, t1), options=options, controls=controls)

@@ -47,7 +47,7 @@ class StepBar:
 
     def close(self) -> None:
         """Draw the last report and release the line (nothing if nothing was reported)."""
-        if self.bar is None and self.t == self.t0:
+        if self.bar is None:
             return
         self._draw()
         self.bar.close()

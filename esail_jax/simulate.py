@@ -26,7 +26,7 @@ import numpy as np
 from . import config as config_mod
 from . import initial, precision
 from .compilation import CompileClock
-from .deployment import first_system, solve_deploying
+from .deployment import deployment_segments, first_system, solve_deploying
 from .dynamics import State
 from .failures import FailureMonitor, settle
 from .integrate import SEGMENT_STEPS, STATUS, Solution, chunk_ends, integrate_system, status_code
@@ -42,25 +42,6 @@ log = logging.getLogger(__name__)
 
 
 @eqx.filter_jit
-def solve(model: Model, y0=None) -> Solution:
-    """Integrate one run from ``model.controls.start`` to ``model.controls.duration`` (s).
-
-    ``model.structure`` and ``model.options`` are static; the parameters,
-    controls, saved times and ``y0`` (default: the start the options name)
-    are traced, so a new value never recompiles.
-    """
-    precision.require()
-    if model.structure.deployment:
-        return solve_deploying(model, y0)
-    system = assemble(model.structure, model.params)
-    if y0 is None:
-        y0 = initial.start(system, model.options.initial_state)
-    c = model.controls
-    ts = jnp.clip(model.ts, c.start, c.duration)
-    return integrate_system(system, y0, c.start, c.duration, ts, options=model.options, controls=c)
-
-
-@eqx.filter_jit
 def start(model: Model) -> State:
     """The state a run of ``model`` starts from at t = 0 (``model.options.initial_state``).
 
@@ -69,8 +50,30 @@ def start(model: Model) -> State:
     segments share one compiled solve.
     """
     s = model.structure
-    system = first_system(s, model.params, model.controls.duration) if s.deployment else assemble(s, model.params)
+    if s.deployment:
+        system = first_system(s, model.params, deployment_segments(s, model.params, model.controls.duration)[1])
+    else:
+        system = assemble(s, model.params)
     return initial.start(system, model.options.initial_state)
+
+
+@eqx.filter_jit
+def solve(model: Model, y0=None) -> Solution:
+    """Integrate one run from ``model.controls.start`` to ``model.controls.duration`` (s).
+
+    ``model.structure`` and ``model.options`` are static; the parameters,
+    controls, saved times and ``y0`` (default: :func:`start`) are traced, so
+    a new value never recompiles.
+    """
+    precision.require()
+    if y0 is None:
+        y0 = start(model)
+    if model.structure.deployment:
+        return solve_deploying(model, y0)
+    system = assemble(model.structure, model.params)
+    c = model.controls
+    ts = jnp.clip(model.ts, c.start, c.duration)
+    return integrate_system(system, y0, c.start, c.duration, ts, options=model.options, controls=c)
 
 
 _STEP_COUNTS = ("num_steps", "num_accepted_steps", "num_rejected_steps")

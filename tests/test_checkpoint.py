@@ -70,10 +70,11 @@ def test_chunked_run_matches_a_single_solve(uninterrupted):
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_signal_stops_a_run_within_seconds(sig, tmp_path):
     """SIGINT or SIGTERM during ``esail run`` of a long case with no checkpoint_interval (one chunk):
-    the solve ends at its next step (~1 ms), and the process writes the partial NetCDF (every save
-    computed so far) and a checkpoint at the stop time and exits 1 with no traceback. Measured on a
-    loaded 2-core box: 11.2-11.3 s from the signal to the exit, nearly all of it the two NetCDF writes
-    and interpreter shutdown; 30 s bounds it without depending on the machine's load."""
+    the run ends at the end of its running segment (at most 1 000 steps of ~0.3 ms here), and the
+    process writes the partial NetCDF (every save computed so far) and a checkpoint at the stop time
+    and exits 1 with no traceback. Measured on a loaded 2-core box when the solve checked every 128
+    steps: 11.2-11.3 s from the signal to the exit, nearly all of it the two NetCDF writes and
+    interpreter shutdown; 30 s bounds it without depending on the machine's load."""
     cfg = _config(**{"output.duration": 40000.0, "output.save_interval": 10.0, "output.checkpoint_interval": None,
                      "output.progress": True})
     path = tmp_path / "cfg.toml"
