@@ -461,19 +461,6 @@ def _deploy_direction(v):
     return None
 
 
-@_rule("deployment.enabled", "solver.method",
-       doc="A deploying sail is integrated by an explicit method (the Rosenbrock-W methods do not "
-           "model the reels yet).")
-def _deploy_method(v):
-    method = v["solver"]["method"]
-    if v["deployment"]["enabled"] and method.startswith("ros"):
-        return (
-            f"solver.method = {method!r} with deployment.enabled = true: the linearly implicit methods "
-            "do not model a deploying sail yet; use an explicit one (e.g. 'dopri8')"
-        )
-    return None
-
-
 @_rule("deployment.speed", "deployment.initial_length", "deployment.final_length",
        doc="With deployment enabled and speed 0, initial_length must equal final_length.")
 def _deploy_speed(v):

@@ -51,13 +51,20 @@ def deployment_segments(structure, params, duration):
 def insert_node(state, system, length, new_active):
     """Release the next node from the reel: split the root element where its last ``l_e`` begins.
 
-    The node takes the position and velocity interpolated along the root
-    chord, which leaves the (linear) position and velocity fields, hence the
-    mass, momentum, angular momentum and kinetic energy, unchanged.
+    The node takes the position interpolated along the root chord, and the
+    velocity of the material there: the interpolated velocity plus
+    ``(1 - frac) speed`` along the chord, where ``frac`` is its place along
+    the chord. The root element's linear velocity field runs from the
+    anchor's velocity to the outer node's, but all the paid-out tether
+    moves outward at the reel speed; interpolated alone, the node would
+    start ~speed / 2 slower than its neighbour and ring in its axial mode
+    (undamped, ~7e-3 N of root tension on the paper's sail). Mass and the
+    position field are unchanged; momentum and kinetic energy gain what the
+    root element's linear field left out (docs/model.md section 8).
     """
-    s = system.structure
+    s, p = system.structure, system.params
     m, ne = s.count, s.main_elements
-    le = element_length(s, system.params)
+    le = element_length(s, p)
     old = new_active - 1
     frac = (length - old * le) / (length - (old - 1) * le)
     node = ne - new_active + 1  # 1-based free node index
@@ -65,10 +72,14 @@ def insert_node(state, system, length, new_active):
 
     def place(q):
         anchor = q[:, :4] @ system.anchor_coeffs
-        outer = q[:, cols + 1]
-        return q.at[:, cols].set(anchor + frac * (outer - anchor))
+        return anchor, q[:, cols + 1] - anchor
 
-    return State(place(state.q), place(state.qd))
+    anchor, chord = place(state.q)
+    anchor_d, chord_d = place(state.qd)
+    outward = chord / jnp.linalg.norm(chord, axis=0)
+    q = state.q.at[:, cols].set(anchor + frac * chord)
+    qd = state.qd.at[:, cols].set(anchor_d + frac * chord_d + (1.0 - frac) * p.deployment_speed * outward)
+    return State(q, qd)
 
 
 def first_system(structure, params, segments):

@@ -11,8 +11,8 @@ stages, order 3 with an embedded order-2 estimate, stiffly accurate and
 L-stable (the axial waves that an explicit method must resolve are damped
 where the step is longer than their period). It is written in the
 transformed variables of Hairer & Wanner (Solving ODEs II, IV.7, (7.25)),
-``(1/(h gamma) - W) u_i = f(t0 + alpha_i h, y0 + sum_j a_ij u_j) + sum_j c_ij u_j / h``,
-so no product with ``W`` is needed. Dense output is the cubic Hermite
+``(1/(h gamma) - W) u_i = f(t0 + alpha_i h, y0 + sum_j a_ij u_j) + sum_j c_ij u_j / h + d_i h f_t``,
+so no product with ``W`` is needed (``f_t`` an approximation of ``df/dt``, or zero). Dense output is the cubic Hermite
 polynomial on the step's end values and rates; the rate at the end is
 kept for the next step's first stage.
 """
@@ -48,7 +48,8 @@ _B_HAT = np.array([0.37810903145819369, -0.096042292212423178, 0.5, 0.2179332607
 
 @dataclasses.dataclass(frozen=True)
 class Tableau:
-    """A Rosenbrock-W method in transformed form: ``a``, ``c`` (s x s), weights ``m``, ``m_err``, nodes ``alpha``."""
+    """A Rosenbrock-W method in transformed form: ``a``, ``c`` (s x s), weights ``m``, ``m_err``, nodes
+    ``alpha``, and ``d`` the weights of the time derivative ``h df/dt`` in each stage."""
 
     gamma: float
     a: tuple
@@ -56,6 +57,7 @@ class Tableau:
     m: tuple
     m_err: tuple
     alpha: tuple
+    d: tuple
     order: int
 
 
@@ -73,6 +75,7 @@ def transformed(alpha, gammas, b, b_hat, order):
         m=tup(b @ inv),
         m_err=tup((b - b_hat) @ inv),
         alpha=tup(alpha.sum(axis=1)),
+        d=tup(gammas.sum(axis=1)),
         order=order,
     )
 
@@ -115,14 +118,21 @@ class Linearisation(eqx.Module):
     """How a solver gets ``W``: ``factor(t, y, args, shift) -> factors``, ``solve(factors, r, args) -> u``.
 
     ``u`` solves ``(shift I - W) u = r``; ``shift = 1 / (h gamma)`` (1/s).
+    ``time_derivative(t, y, args)``, if given, is the matching part of
+    ``df/dt`` (like ``W``, any approximation keeps the order; None: zero).
+    A stiff force that moves with time (a growing rest length) needs it:
+    without it the stages lag the force and the error test holds the step
+    at a fraction of the stiff mode's period.
     """
 
     factor: Callable = eqx.field(static=True)
     solve: Callable = eqx.field(static=True)
+    time_derivative: Callable | None = eqx.field(static=True, default=None)
 
 
-TETHERS = Linearisation(stiffness.factor, stiffness.solve)
-"""``W`` = the tethers' tangent stiffness and damping, for a single :class:`~esail_jax.system.System`."""
+TETHERS = Linearisation(stiffness.factor, stiffness.solve, stiffness.time_derivative)
+"""``W`` = the tethers' tangent stiffness and damping, for a single :class:`~esail_jax.system.System`,
+with the time derivative of the tethers' forces where their rest lengths grow (a deploying sail)."""
 
 
 class RosenbrockW(diffrax.AbstractAdaptiveSolver):
@@ -152,6 +162,7 @@ class RosenbrockW(diffrax.AbstractAdaptiveSolver):
         h = t1 - t0
         f0 = jax.lax.cond(made_jump, lambda: terms.vf(t0, y0, args), lambda: solver_state)
         factors = lin.factor(t0, y0, args, 1.0 / (h * tab.gamma))
+        f_t = None if lin.time_derivative is None else lin.time_derivative(t0, y0, args)
         us = []
         for i in range(len(tab.m)):
             if i == 0:
@@ -159,6 +170,8 @@ class RosenbrockW(diffrax.AbstractAdaptiveSolver):
             else:
                 rate = terms.vf(t0 + tab.alpha[i] * h, _combine(y0, tab.a[i][:i], us), args)
             rhs = _combine(rate, tab.c[i][:i], us, 1.0 / h)
+            if f_t is not None and tab.d[i] != 0.0:
+                rhs = jax.tree.map(lambda r, g: r + tab.d[i] * h * g, rhs, f_t)
             us.append(lin.solve(factors, rhs, args))
         y1 = _combine(y0, tab.m, us)
         y_error = _combine(jax.tree.map(jnp.zeros_like, y0), tab.m_err, us)

@@ -22,6 +22,13 @@ auxiliary one. The interiors are eliminated as block-tridiagonal matrices
 cheaper than XLA:CPU's batched Cholesky), and condensed onto the interface
 of the hub points and the remote units (3 (4 + m) unknowns), which is
 factored densely (Schur complement).
+
+A deploying sail (docs/model.md section 8) has the same chains: its reeled
+nodes keep their unit dummy mass and no coupling, the reel's mass sits on
+the anchor, and the root element joins the anchor to the first deployed
+node, wherever that is along the chain (a coupling of the chain's first
+end to one interior node, or straight to the remote unit while only the
+root element is out). Lengths and masses are those at the step's start.
 """
 
 import equinox as eqx
@@ -30,7 +37,7 @@ import jax.numpy as jnp
 
 from . import hub, tether
 from .dynamics import State, ends, main_stiffness
-from .system import chain_forces, element_masses, nodes, scatter
+from .system import chain_forces, element_masses, mass_solve, nodes, scatter
 
 
 class ChainSolve(eqx.Module):
@@ -38,10 +45,11 @@ class ChainSolve(eqx.Module):
 
     ``pivots`` (e-1, t, 3, 3) the inverted pivot blocks of the block-tridiagonal
     elimination of the interiors, ``off`` (e-2, t, 3, 3) their couplings,
-    ``first``/``last`` (t, 3, 3) the couplings of the first and last interior node to
-    the chain's ends, ``fill`` (e-1, t, 3, 6) = interior^-1 coupling, ``ends``
-    (t, 2, 4 + m) the weights of the interface points (hub points, then remote
-    units) at the chain's two end nodes.
+    ``first`` (e-1, t, 3, 3) the coupling of the chain's first end to each interior
+    node (the first one alone, unless the sail is deploying), ``last`` (t, 3, 3) that
+    of the last interior node to the chain's second end, ``fill`` (e-1, t, 3, 6) =
+    interior^-1 coupling, ``ends`` (t, 2, 4 + m) the weights of the interface
+    points (hub points, then remote units) at the chain's two end nodes.
     """
 
     pivots: jax.Array
@@ -61,22 +69,35 @@ class Factors(eqx.Module):
     stiff_main: jax.Array  # (3, 3, m, Ne) element tangent stiffness (N/m), damping folded in
     stiff_aux: jax.Array  # (3, 3, m_aux, Na)
     shift: jax.Array  # () s = 1 / (h gamma), 1/s
+    time: jax.Array  # () s, where a deploying sail's lengths and masses were taken
 
 
-def _chain_blocks(stiff, mass_e, tip_mass, shift):
+def _chain_blocks(stiff, mass_e, tip_mass, shift, from_anchor=None):
     """Block-tridiagonal step matrix ``s^2 M + s C + K`` of chains, node-major.
 
     ``stiff`` (3, 3, t, e) element stiffness, ``mass_e`` (t, e, 2, 2) scalar
     element mass matrices (kg), ``tip_mass`` (t,) point mass on the last node.
-    Returns the diagonal blocks (e+1, t, 3, 3) and the blocks (e, t, 3, 3)
-    coupling node j (rows) to node j+1 (columns).
+    Returns the diagonal blocks (e+1, t, 3, 3), the blocks (e, t, 3, 3)
+    coupling node j (rows) to node j+1 (columns), and the blocks (e, t, 3, 3)
+    coupling node 0 to node j+1. Element j joins nodes j and j+1, or, where
+    ``from_anchor`` (e,) is 1 (a deploying sail's root element), nodes 0 and j+1.
     """
     k = jnp.moveaxis(stiff, (2, 3), (1, 0))  # (e, t, 3, 3)
     m = jnp.moveaxis(mass_e, 1, 0)[..., None, None] * jnp.eye(3)  # (e, t, 2, 2, 3, 3)
     pad = jnp.zeros_like(k[:1])
-    diag = (jnp.concatenate([k + shift**2 * m[:, :, 0, 0], pad]) + jnp.concatenate([pad, k + shift**2 * m[:, :, 1, 1]]))
+    first_end, second_end = k + shift**2 * m[:, :, 0, 0], k + shift**2 * m[:, :, 1, 1]
+    off = shift**2 * m[:, :, 0, 1] - k
+    if from_anchor is None:
+        diag = jnp.concatenate([first_end, pad]) + jnp.concatenate([pad, second_end])
+        anchor = jnp.zeros_like(off).at[0].set(off[0])
+    else:
+        w = from_anchor[:, None, None, None]
+        diag = jnp.concatenate([first_end * (1.0 - w), pad]) + jnp.concatenate([pad, second_end])
+        diag = diag.at[0].add(jnp.sum(w * first_end, axis=0))
+        anchor = (off * w).at[0].set(off[0])
+        off = off * (1.0 - w)
     diag = diag.at[-1].add(shift**2 * tip_mass[:, None, None] * jnp.eye(3))
-    return diag, shift**2 * m[:, :, 0, 1] - k
+    return diag, off, anchor
 
 
 def _mm(a, b):
@@ -125,28 +146,31 @@ def _tridiagonal_solve(pivots, off, b):
     return jnp.concatenate([xs, last[None]])
 
 
-def _condense(diag, off, end_map):
+def _condense(diag, off, anchor, end_map):
     """Eliminate a chain's interior and condense it onto its end nodes.
 
-    ``diag`` (e+1, t, 3, 3), ``off`` (e, t, 3, 3) from :func:`_chain_blocks`;
-    ``end_map`` (t, 2, g) the interface points' weights at the chain's ends.
-    Returns the :class:`ChainSolve` and the condensed end matrix (t, 2, 3, 2, 3).
+    ``diag``, ``off``, ``anchor`` (the couplings of node 0 to nodes 1..e) from
+    :func:`_chain_blocks`; ``end_map`` (t, 2, g) the interface points' weights
+    at the chain's ends. Returns the :class:`ChainSolve` and the condensed end
+    matrix (t, 2, 3, 2, 3).
     """
     inner = diag.shape[0] - 2
     t = diag.shape[1]
     zero = jnp.zeros((t, 3, 3))
+    direct = anchor[-1]  # node 0 to the last node: the only element, or a deploying root element
     if inner == 0:
-        end_block = jnp.stack([jnp.stack([diag[0], off[0]], 1), jnp.stack([jnp.swapaxes(off[0], -1, -2), diag[1]], 1)], 1)
+        end_block = jnp.stack([jnp.stack([diag[0], direct], 1), jnp.stack([jnp.swapaxes(direct, -1, -2), diag[1]], 1)], 1)
         empty = jnp.zeros((0, t, 3, 6))
-        return ChainSolve(jnp.zeros((0, t, 3, 3)), jnp.zeros((0, t, 3, 3)), zero, zero, empty, end_map), \
-            jnp.swapaxes(end_block, 2, 3)
-    first, last = off[0], off[-1]
+        return ChainSolve(jnp.zeros((0, t, 3, 3)), jnp.zeros((0, t, 3, 3)), jnp.zeros((0, t, 3, 3)), zero, empty,
+                          end_map), jnp.swapaxes(end_block, 2, 3)
+    first, last = anchor[:-1], off[-1]
     pivots = _eliminate(diag[1:-1], off[1:-1])
-    coupling = jnp.zeros((inner, t, 3, 6))
-    coupling = coupling.at[0, :, :, :3].set(jnp.swapaxes(first, -1, -2)).at[-1, :, :, 3:].set(last)
+    coupling = jnp.zeros((inner, t, 3, 6)).at[:, :, :, :3].set(jnp.swapaxes(first, -1, -2))
+    coupling = coupling.at[-1, :, :, 3:].set(last)
     fill = _tridiagonal_solve(pivots, off[1:-1], coupling)
-    pull_a, pull_b = _mm(first, fill[0]), _mm(jnp.swapaxes(last, -1, -2), fill[-1])  # (t, 3, 6)
-    condensed = jnp.stack([jnp.stack([diag[0], zero], 1), jnp.stack([zero, diag[-1]], 1)], 1)  # (t, 2, 2, 3, 3)
+    pull_a = jnp.sum(_mm(first, fill), axis=0)  # (t, 3, 6)
+    pull_b = _mm(jnp.swapaxes(last, -1, -2), fill[-1])
+    condensed = jnp.stack([jnp.stack([diag[0], direct], 1), jnp.stack([jnp.swapaxes(direct, -1, -2), diag[-1]], 1)], 1)
     condensed = jnp.swapaxes(condensed, 2, 3) - jnp.stack([pull_a, pull_b], 1).reshape(t, 2, 3, 2, 3)
     return ChainSolve(pivots, off[1:-1], first, last, fill, end_map), condensed
 
@@ -156,7 +180,7 @@ def _interface_rhs(chain, inner_rhs):
     if chain.pivots.shape[0] == 0:
         return jnp.moveaxis(inner_rhs, 1, 0), 0.0
     y = _tridiagonal_solve(chain.pivots, chain.off, jnp.moveaxis(inner_rhs, 1, 0)[..., None])[..., 0]
-    pull = jnp.stack([jnp.sum(chain.first * y[0][:, None, :], -1),
+    pull = jnp.stack([jnp.sum(chain.first * y[:, :, None, :], axis=(0, -1)),
                       jnp.sum(jnp.swapaxes(chain.last, -1, -2) * y[-1][:, None, :], -1)], 1)  # (t, 2, 3)
     return y, jnp.einsum("tag,tax->gx", chain.ends, pull)
 
@@ -173,12 +197,27 @@ def _element_stiffness(chain, chain_d, l0, ea, damping, shift, smooth_width):
     return tether.tangent_stiffness(*ends(chain), *ends(chain_d), l0, ea, damping, shift, smooth_width)
 
 
+def _deploying_main_blocks(stiff, mass_e, system, shift):
+    """:func:`_chain_blocks` of a deploying sail's main tethers: the root element starts at the anchor,
+    reeled nodes keep their unit dummy mass, the reel's mass sits on the anchor."""
+    reeled = 1.0 - system.node_active  # (Ne+1,), 0 at the anchor
+    root = jnp.sum(reeled)  # index of the root element (the number of reeled nodes)
+    e = jnp.arange(system.structure.main_elements)
+    from_anchor = ((e == root) & (e > 0)).astype(stiff.dtype)
+    diag, off, anchor = _chain_blocks(stiff, mass_e, system.ru_mass, shift, from_anchor)
+    point = jnp.broadcast_to(reeled[:, None], (reeled.shape[0], system.structure.count))  # (Ne+1, m) kg
+    point = point.at[0].set(system.reel_mass)
+    return diag + shift**2 * point[..., None, None] * jnp.eye(3), off, anchor
+
+
 def factor(t, y, system, shift):
-    """Factor the step matrix of ``system`` (not deploying) at state ``y`` and ``shift`` = 1/(h gamma) (1/s)."""
+    """Factor the step matrix of ``system`` at time ``t`` (s), state ``y`` and ``shift`` = 1/(h gamma) (1/s)."""
+    system = system.at(t)
     s, p = system.structure, system.params
     m = s.count
-    ph, main, aux = nodes(y.q, s, system.anchor_coeffs)
-    _, main_d, aux_d = nodes(y.qd, s, system.anchor_coeffs)
+    active = system.active
+    ph, main, aux = nodes(y.q, s, system.anchor_coeffs, active)
+    _, main_d, aux_d = nodes(y.qd, s, system.anchor_coeffs, active)
     sw = system.smooth_width
     l0_main, ea_main = main_stiffness(system)
     stiff_main = _element_stiffness(main, main_d, l0_main, ea_main, p.main_damping, shift, sw)
@@ -186,7 +225,11 @@ def factor(t, y, system, shift):
     g = 4 + m
     main_ends = jnp.zeros((m, 2, g)).at[:, 0, :4].set(system.anchor_coeffs.T)
     main_ends = main_ends.at[jnp.arange(m), 1, 4 + jnp.arange(m)].set(1.0)
-    main_solve, condensed = _condense(*_chain_blocks(stiff_main, mass_main, system.ru_mass, shift), main_ends)
+    if s.deployment:
+        blocks = _deploying_main_blocks(stiff_main, mass_main, system, shift)
+    else:
+        blocks = _chain_blocks(stiff_main, mass_main, system.ru_mass, shift)
+    main_solve, condensed = _condense(*blocks, main_ends)
     interface = jnp.einsum("iag,iaxby,ibh->gxhy", main_ends, condensed, main_ends)
     mass_hub = hub.mass_matrix(p.hub_mass, p.hub_radius, p.hub_height, system.d)
     interface = interface.at[:4, :, :4, :].add(shift**2 * jnp.einsum("pr,xy->pxry", mass_hub, jnp.eye(3)))
@@ -200,7 +243,7 @@ def factor(t, y, system, shift):
         aux_solve, condensed = _condense(*_chain_blocks(stiff_aux, mass_aux, jnp.zeros(m), shift), aux_ends)
         interface = interface + jnp.einsum("iag,iaxby,ibh->gxhy", aux_ends, condensed, aux_ends)
     interface = jnp.linalg.cholesky(interface.reshape(3 * g, 3 * g))
-    return Factors(main_solve, aux_solve, interface, stiff_main, stiff_aux, jnp.asarray(shift))
+    return Factors(main_solve, aux_solve, interface, stiff_main, stiff_aux, jnp.asarray(shift), jnp.asarray(t))
 
 
 def stiffness_action(x, factors, system):
@@ -212,10 +255,10 @@ def stiffness_action(x, factors, system):
         fb = jnp.einsum("xyte,yte->xte", stiff, xb - xa)
         return chain_forces(-fb, fb)
 
-    _, main, aux = nodes(x, s, system.anchor_coeffs)
+    _, main, aux = nodes(x, s, system.anchor_coeffs, system.active)
     f_main = chain_action(main, factors.stiff_main)
     f_aux = chain_action(aux, factors.stiff_aux) if s.aux else jnp.zeros_like(aux)
-    return scatter(jnp.zeros((3, 4)), f_main, f_aux, s, system.anchor_coeffs)
+    return scatter(jnp.zeros((3, 4)), f_main, f_aux, s, system.anchor_coeffs, system.active)
 
 
 def velocity_solve(factors, b, system):
@@ -239,9 +282,43 @@ def velocity_solve(factors, b, system):
     return jnp.concatenate(parts, axis=1)
 
 
+def _tether_forces(y, system):
+    """Generalized force (3, n) N of the tethers' internal forces alone (what ``W`` linearises)."""
+    s, p = system.structure, system.params
+    _, main, aux = nodes(y.q, s, system.anchor_coeffs, system.active)
+    _, main_d, aux_d = nodes(y.qd, s, system.anchor_coeffs, system.active)
+    l0, ea = main_stiffness(system)
+    f_main = chain_forces(*tether.internal_forces(*ends(main), *ends(main_d), l0, ea, p.main_damping,
+                                                  system.smooth_width))
+    f_aux = jnp.zeros_like(aux)
+    if s.aux:
+        f_aux = chain_forces(*tether.internal_forces(*ends(aux), *ends(aux_d), system.l0_aux, system.ea_aux,
+                                                    p.aux_damping, system.smooth_width))
+    return scatter(jnp.zeros((3, 4)), f_main, f_aux, s, system.anchor_coeffs, system.active)
+
+
+def time_derivative(t, y, system):
+    """``df/dt`` (a :class:`State`, 1/s units of ``f``) of the tethers' forces at fixed state, or None.
+
+    Only a deploying sail's tether forces depend on time: its root elements
+    (and the auxiliary end elements) grow, which moves the equilibrium of the
+    stiff axial modes at ~ the reel speed. ``M(t)^-1 dF/dt`` by forward mode
+    through the rest lengths.
+    """
+    if not system.structure.deployment:
+        return None
+    force_t = jax.jvp(lambda tt: _tether_forces(y, system.at(tt)), (t,), (jnp.ones_like(t),))[1]
+    return State(jnp.zeros_like(y.q), mass_solve(system.at(t), force_t))
+
+
 def solve(factors, r, system):
     """``u`` with ``(s I - J) u = r`` for a :class:`State`-shaped ``r`` (the stage equation)."""
     shift = factors.shift
-    b = shift * (r.qd @ system.mass) - stiffness_action(r.q, factors, system)
+    if system.structure.deployment:
+        system = system.at(factors.time)
+        momentum = system.mass_action(r.qd)
+    else:
+        momentum = r.qd @ system.mass
+    b = shift * momentum - stiffness_action(r.q, factors, system)
     u_v = velocity_solve(factors, b, system)
     return State((r.q + u_v) / shift, u_v)

@@ -135,8 +135,6 @@ BAD_TOML = [
     ("deployment without speed", "[deployment]\nenabled = true\nspeed = 0.0\n",
      ["deployment.speed = 0.0", "deployment.final_length = 10000.0", "must be > 0"]),
     ("negative deployment speed", "[deployment]\nspeed = -0.5\n", ["deployment.speed", "must be >= 0"]),
-    ("implicit method for a deploying sail", "[deployment]\nenabled = true\n[solver]\nmethod = \"ros34pw2\"\n",
-     ["solver.method = 'ros34pw2'", "deployment.enabled = true", "explicit"]),
     ("zero initial length", "[deployment]\ninitial_length = 0.0\n", ["deployment.initial_length", "> 0"]),
     ("deployment after the run", "[deployment]\nenabled = true\nstart = 6e4\n",
      ["deployment.start = 60000.0", "output.duration", "after the run ends"]),

@@ -124,20 +124,36 @@ def test_equations_conserve_mass_momentum_angular_momentum(model, k):
     assert bool(jnp.all(jnp.isfinite(field.qd)))
 
 
-def test_node_insertion_conserves(model):
-    """Releasing a node splits the root element along its chord: H, momentum and energy unchanged."""
+def test_node_insertion_moves_with_the_paid_out_tether(model):
+    """Releasing a node splits the root element along its chord, at the velocity of the material there.
+
+    From the paying-out equilibrium of the one-element sail at the release
+    (t = 105 s): the new node lies on the chord where its outer ``l_e``
+    begins (1e-12), every other coordinate is unchanged (exactly), and its
+    velocity is the paid-out tether's: that of the two-element sail's own
+    paying-out equilibrium at the same time, to 2 % of the reel speed
+    (measured 0.5 %; the two equilibria differ by their strain). The root
+    element's linear velocity field alone gives the node half the reel
+    speed too little (50 %): that is what made every release ring.
+    """
     structure, params, bounds, segments = model
     before = assemble(structure, params, _segment(segments, 1))  # [5, 105] s, one element deployed
     after = assemble(structure, params, _segment(segments, 2))  # [105, 205] s, two
     t = 105.0
-    y = _perturbed_state(before)
+    y = initial.start(before.at(t), "equilibrium")
     new = insert_node(y, before, deployment_length(params, t), _segment(segments, 2).active)
-    sb, sa = before.at(t), after.at(t)
-    np.testing.assert_allclose(observables.angular_momentum(new, sa), observables.angular_momentum(y, sb),
-                               rtol=1e-12, atol=1e-12)
-    ke = lambda s, y: 0.5 * jnp.sum(y.qd * s.mass_action(y.qd))
-    # the dummy coordinates of reeled nodes carry no velocity in a real run: compare tether parts only
-    assert abs(float(ke(sa, new) - ke(sb, y))) < 1e-9 * float(ke(sb, y))
+    ne = structure.main_elements
+    cols = 4 + ne * np.arange(structure.count) + ne - 2  # the released node of each tether
+    others = np.setdiff1d(np.arange(y.q.shape[1]), cols)
+    assert float(jnp.max(jnp.abs(new.q[:, others] - y.q[:, others]))) == 0.0
+    assert float(jnp.max(jnp.abs(new.qd[:, others] - y.qd[:, others]))) == 0.0
+    anchor = y.q[:, :4] @ before.anchor_coeffs
+    chord = y.q[:, cols + 1] - anchor
+    frac = 1.0 - L0 / (2 * L0)  # the root element is 2 l_e long at the release
+    assert float(jnp.max(jnp.abs(new.q[:, cols] - anchor - frac * chord))) < 1e-12 * L1
+    steady = initial.start(after.at(t), "equilibrium")
+    miss = float(jnp.max(jnp.linalg.norm(new.qd[:, cols] - steady.qd[:, cols], axis=0)))
+    assert miss < 0.02 * SPEED, miss
 
 
 def test_run_conserves_angular_momentum_and_spins_down(run):
@@ -152,7 +168,13 @@ def test_run_conserves_angular_momentum_and_spins_down(run):
     assert run.attrs["status"] == "ok"
     h = run.angular_momentum.values
     assert np.max(np.linalg.norm(h - h[0], axis=1)) < 1e-6 * np.linalg.norm(h[0])
-    assert np.max(np.abs(run.linear_momentum.values)) < 1e-9
+    # exact until the release; there each tether's new node takes the outflow's momentum
+    # (~ rho l_e speed / 2 per tether, along it), which cancels over the sail to its asymmetry
+    # (measured 2e-5 of one tether's share)
+    released = run.time.values >= 105.0
+    assert np.max(np.abs(run.linear_momentum.values[~released])) < 1e-9
+    share = float(model_from_config(_config()).params.main_linear_density) * L0 * SPEED / 2
+    assert np.max(np.abs(run.linear_momentum.values[released])) < 1e-3 * share
     assert float(run.constraint_residual.max()) < 1e-10
 
     built = model_from_config(_config())

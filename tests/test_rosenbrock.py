@@ -17,7 +17,7 @@ from esail_jax.dynamics import State, ends, main_stiffness
 from esail_jax.gradients import observables_fn
 from esail_jax.model import model_from_config
 from esail_jax.simulate import solve
-from esail_jax.system import assemble, chain_forces, nodes, scatter
+from esail_jax.system import Segment, assemble, chain_forces, nodes, scatter
 from sails import small_sail, tiny_gradient_sail
 
 N_SAVES = 13
@@ -79,21 +79,49 @@ def test_order_of_convergence_whatever_w(cls, scale, order):
     assert np.all(np.abs(observed - order) < 0.3), (errors, observed)
 
 
+def _stiff_tracking_error(cls, with_time_derivative, lam=1e4, h=0.1):
+    """Largest error over t in [0, 1] of fixed steps ``h`` on ``y' = -lam (y - sin t)`` from its slow solution."""
+    lin = rosenbrock.Linearisation(
+        lambda t, y, args, shift: shift + lam,
+        lambda factors, r, args: r / factors,
+        (lambda t, y, args: lam * jnp.cos(t) * jnp.ones_like(y)) if with_time_derivative else None,
+    )
+    slow = lambda t: (lam**2 * jnp.sin(t) - lam * jnp.cos(t)) / (lam**2 + 1.0)  # the solution with no transient
+    ts = jnp.linspace(0.0, 1.0, 11)
+    sol = diffrax.diffeqsolve(
+        diffrax.ODETerm(lambda t, y, args: -lam * (y - jnp.sin(t))), cls(linearisation=lin), 0.0, 1.0, h,
+        slow(jnp.zeros(1)), saveat=diffrax.SaveAt(ts=ts), stepsize_controller=diffrax.ConstantStepSize(),
+    )
+    return float(jnp.max(jnp.abs(sol.ys[:, 0] - slow(ts))))
+
+
+def test_time_derivative_of_a_stiff_moving_equilibrium():
+    """A stiff mode whose equilibrium moves (``y' = -1e4 (y - sin t)``, steps of 0.1 s, 1e3 times its
+    time constant): ROS34PW3 follows it to 4e-5 with ``df/dt`` in the stages and lags it by 3e-3
+    without (measured); ROS34PW2 follows it to 6e-8 either way (its stage weights of ``df/dt``
+    cancel here). A wrong weight ``d_i`` breaks the first bound. This is what a deploying sail's
+    growing root element does (``stiffness.time_derivative``).
+    """
+    good, bad = _stiff_tracking_error(rosenbrock.Ros34PW3, True), _stiff_tracking_error(rosenbrock.Ros34PW3, False)
+    assert good < 1e-4 and bad > 20 * good, (good, bad)
+    assert _stiff_tracking_error(rosenbrock.Ros34PW2, True) < 1e-6
+
+
 # ------------------------------------------------------- the condensed step solve
 
 
 def _tether_force(q, qd, system):
     """Generalized force (3, n) of the tethers' internal forces alone (what ``W`` linearises)."""
     s, p = system.structure, system.params
-    _, main, aux = nodes(q, s, system.anchor_coeffs)
-    _, main_d, aux_d = nodes(qd, s, system.anchor_coeffs)
+    _, main, aux = nodes(q, s, system.anchor_coeffs, system.active)
+    _, main_d, aux_d = nodes(qd, s, system.anchor_coeffs, system.active)
     l0, ea = main_stiffness(system)
     f_main = chain_forces(*tether.internal_forces(*ends(main), *ends(main_d), l0, ea, p.main_damping))
     f_aux = jnp.zeros_like(aux)
     if s.aux:
         f_aux = chain_forces(*tether.internal_forces(*ends(aux), *ends(aux_d), system.l0_aux, system.ea_aux,
                                                     p.aux_damping))
-    return scatter(jnp.zeros((3, 4)), f_main, f_aux, s, system.anchor_coeffs)
+    return scatter(jnp.zeros((3, 4)), f_main, f_aux, s, system.anchor_coeffs, system.active)
 
 
 @pytest.mark.parametrize(
@@ -124,18 +152,72 @@ def test_condensed_solve_is_the_dense_one(overrides):
     assert float(jnp.linalg.norm(u.ravel() - u_dense)) <= 1e-10 * float(jnp.linalg.norm(u_dense))
 
 
+@pytest.mark.parametrize("active", [1, 2, 3], ids=["root element only", "part deployed", "fully deployed"])
+def test_condensed_solve_of_a_deploying_sail(active):
+    """The same for a deploying sail (4 tethers of capacity 3 elements, 100 -> 300 m, aux ring)
+    halfway through a segment: the root element joins the anchor straight to the remote unit
+    (one element out), to the second interior node past a reeled one (two), or to the first
+    (all three); reeled nodes have their unit dummy mass, the reel's mass is on the anchor,
+    lengths and masses are the growing ones at that time. Same tolerances as above.
+    """
+    cfg = small_sail(**{"main_tether.count": 4, "main_tether.elements": 3, "main_tether.damping": 0.3,
+                        "deployment.enabled": True, "deployment.initial_length": 100.0,
+                        "deployment.final_length": 300.0, "deployment.speed": 1.0})
+    model = model_from_config(cfg)
+    length = 100.0 * active + 50.0 * (active < 3)
+    segment = Segment(t_ref=jnp.asarray(0.0), length=jnp.asarray(length), rate=jnp.asarray(1.0),
+                      active=jnp.asarray(active, jnp.int32))
+    system = assemble(model.structure, model.params, segment)
+    t = 20.0
+    y = initial.start(system.at(t), "equilibrium")
+    assert int(jnp.sum(system.node_active)) == active + 1
+    rng = np.random.default_rng(2)
+    q = y.q + jnp.asarray(rng.normal(0.0, 0.5, y.q.shape)).at[:, :4].set(0.0)
+    x, b = jnp.asarray(rng.normal(size=q.shape)), jnp.asarray(rng.normal(size=q.shape))
+    action, stiff_x, u, u_dense = _condensed_and_dense(State(q, jnp.zeros_like(q)), system, x, b, t)
+    np.testing.assert_allclose(action.ravel(), stiff_x, rtol=0, atol=1e-10 * jnp.abs(action).max())
+    assert float(jnp.linalg.norm(u.ravel() - u_dense)) <= 1e-10 * float(jnp.linalg.norm(u_dense))
+
+
+def test_time_derivative_of_the_growing_tethers():
+    """``stiffness.time_derivative`` is ``M^-1 dF/dt`` of the tethers' forces at a fixed state: against
+    a central difference of ``F(t)`` over +-1 ms on the part-deployed sail of the test above
+    (1e-6 of its largest entry; the difference's truncation is ~1e-7 of it), and None without
+    deployment.
+    """
+    cfg = small_sail(**{"main_tether.count": 4, "main_tether.elements": 3, "deployment.enabled": True,
+                        "deployment.initial_length": 100.0, "deployment.final_length": 300.0,
+                        "deployment.speed": 1.0})
+    model = model_from_config(cfg)
+    segment = Segment(t_ref=jnp.asarray(0.0), length=jnp.asarray(150.0), rate=jnp.asarray(1.0),
+                      active=jnp.asarray(1, jnp.int32))
+    system = assemble(model.structure, model.params, segment)
+    t = 20.0
+    y = initial.start(system.at(t), "equilibrium")
+    f_t = stiffness.time_derivative(jnp.asarray(t), y, system)
+    dt = 1e-3  # the root element's 1e-3 m of growth against its ~2e-2 m of stretch: no slack switch crossed
+    diff = (_tether_force(y.q, y.qd, system.at(t + dt)) - _tether_force(y.q, y.qd, system.at(t - dt))) / (2 * dt)
+    momentum_rate = system.at(t).mass_action(f_t.qd)
+    assert float(jnp.max(jnp.abs(f_t.q))) == 0.0
+    np.testing.assert_allclose(momentum_rate, diff, rtol=0, atol=1e-6 * float(jnp.abs(diff).max()))
+    plain = model_from_config(small_sail())
+    assert stiffness.time_derivative(0.0, y, assemble(plain.structure, plain.params)) is None
+
+
 @eqx.filter_jit
-def _condensed_and_dense(y, system, x, b, shift=0.7):
-    """The stiffness action and the condensed velocity solve on ``x``, ``b`` (3, n), with their dense versions."""
+def _condensed_and_dense(y, system, x, b, t=0.0, shift=0.7):
+    """The stiffness action and the condensed velocity solve on ``x``, ``b`` (3, n) at time ``t`` (s),
+    with their dense versions."""
     n = y.q.size
-    dq = jax.jacfwd(lambda z: _tether_force(z, y.qd, system))(y.q).reshape(n, n)
-    dv = jax.jacfwd(lambda z: _tether_force(y.q, z, system))(y.qd).reshape(n, n)
+    now = system.at(t)
+    dq = jax.jacfwd(lambda z: _tether_force(z, y.qd, now))(y.q).reshape(n, n)
+    dv = jax.jacfwd(lambda z: _tether_force(y.q, z, now))(y.qd).reshape(n, n)
     stiff_dense = -(dq + shift * dv)
-    mass = system.mass_action(jnp.eye(y.q.shape[1]))  # scalar (n/3, n/3); (3, n/3) arrays flatten xyz-major
+    mass = now.mass_action(jnp.eye(y.q.shape[1]))  # scalar (n/3, n/3); (3, n/3) arrays flatten xyz-major
     dense = shift**2 * jnp.kron(jnp.eye(3), mass) + stiff_dense
-    factors = stiffness.factor(0.0, y, system, shift)
-    action = stiffness.stiffness_action(x, factors, system)
-    u = stiffness.velocity_solve(factors, b, system)
+    factors = stiffness.factor(t, y, system, shift)
+    action = stiffness.stiffness_action(x, factors, now)
+    u = stiffness.velocity_solve(factors, b, now)
     return action, stiff_dense @ x.ravel(), u, jnp.linalg.solve(dense, b.ravel())
 
 
