@@ -76,7 +76,7 @@ def insert_node(state, system, length, new_active):
 
     anchor, chord = place(state.q)
     anchor_d, chord_d = place(state.qd)
-    outward = chord / jnp.linalg.norm(chord, axis=0)
+    outward = chord / jnp.maximum(jnp.linalg.norm(chord, axis=0), 1e-300)  # (no release: unused, kept finite)
     q = state.q.at[:, cols].set(anchor + frac * chord)
     qd = state.qd.at[:, cols].set(anchor_d + frac * chord_d + (1.0 - frac) * p.deployment_speed * outward)
     return State(q, qd)
