@@ -45,8 +45,8 @@ class ChainSolve(eqx.Module):
 
     ``pivots`` (e-1, t, 3, 3) the inverted pivot blocks of the block-tridiagonal
     elimination of the interiors, ``off`` (e-2, t, 3, 3) their couplings,
-    ``first`` (e-1, t, 3, 3) the coupling of the chain's first end to each interior
-    node (the first one alone, unless the sail is deploying), ``last`` (t, 3, 3) that
+    ``first`` (k, t, 3, 3) the couplings of the chain's first end to its first k
+    interior nodes (k = 1, or e-1 on a deploying sail), ``last`` (t, 3, 3) that
     of the last interior node to the chain's second end, ``fill`` (e-1, t, 3, 6) =
     interior^-1 coupling, ``ends`` (t, 2, 4 + m) the weights of the interface
     points (hub points, then remote units) at the chain's two end nodes.
@@ -78,9 +78,10 @@ def _chain_blocks(stiff, mass_e, tip_mass, shift, from_anchor=None):
     ``stiff`` (3, 3, t, e) element stiffness, ``mass_e`` (t, e, 2, 2) scalar
     element mass matrices (kg), ``tip_mass`` (t,) point mass on the last node.
     Returns the diagonal blocks (e+1, t, 3, 3), the blocks (e, t, 3, 3)
-    coupling node j (rows) to node j+1 (columns), and the blocks (e, t, 3, 3)
-    coupling node 0 to node j+1. Element j joins nodes j and j+1, or, where
-    ``from_anchor`` (e,) is 1 (a deploying sail's root element), nodes 0 and j+1.
+    coupling node j (rows) to node j+1 (columns), and the blocks coupling
+    node 0 to node j+1: (1, t, 3, 3), node 1 alone, or, with ``from_anchor``,
+    (e, t, 3, 3). Element j joins nodes j and j+1, or, where ``from_anchor``
+    (e,) is 1 (a deploying sail's root element), nodes 0 and j+1.
     """
     k = jnp.moveaxis(stiff, (2, 3), (1, 0))  # (e, t, 3, 3)
     m = jnp.moveaxis(mass_e, 1, 0)[..., None, None] * jnp.eye(3)  # (e, t, 2, 2, 3, 3)
@@ -89,7 +90,7 @@ def _chain_blocks(stiff, mass_e, tip_mass, shift, from_anchor=None):
     off = shift**2 * m[:, :, 0, 1] - k
     if from_anchor is None:
         diag = jnp.concatenate([first_end, pad]) + jnp.concatenate([pad, second_end])
-        anchor = jnp.zeros_like(off).at[0].set(off[0])
+        anchor = off[:1]
     else:
         w = from_anchor[:, None, None, None]
         diag = jnp.concatenate([first_end * (1.0 - w), pad]) + jnp.concatenate([pad, second_end])
@@ -149,26 +150,28 @@ def _tridiagonal_solve(pivots, off, b):
 def _condense(diag, off, anchor, end_map):
     """Eliminate a chain's interior and condense it onto its end nodes.
 
-    ``diag``, ``off``, ``anchor`` (the couplings of node 0 to nodes 1..e) from
-    :func:`_chain_blocks`; ``end_map`` (t, 2, g) the interface points' weights
-    at the chain's ends. Returns the :class:`ChainSolve` and the condensed end
-    matrix (t, 2, 3, 2, 3).
+    ``diag``, ``off``, ``anchor`` (the couplings of node 0 to node 1, or to
+    nodes 1..e) from :func:`_chain_blocks`; ``end_map`` (t, 2, g) the
+    interface points' weights at the chain's ends. Returns the
+    :class:`ChainSolve` and the condensed end matrix (t, 2, 3, 2, 3).
     """
     inner = diag.shape[0] - 2
     t = diag.shape[1]
     zero = jnp.zeros((t, 3, 3))
-    direct = anchor[-1]  # node 0 to the last node: the only element, or a deploying root element
+    # node 0 to the last node: the only element, or a deploying root element
+    direct = anchor[-1] if inner == 0 or anchor.shape[0] > 1 else zero
     if inner == 0:
         end_block = jnp.stack([jnp.stack([diag[0], direct], 1), jnp.stack([jnp.swapaxes(direct, -1, -2), diag[1]], 1)], 1)
         empty = jnp.zeros((0, t, 3, 6))
         return ChainSolve(jnp.zeros((0, t, 3, 3)), jnp.zeros((0, t, 3, 3)), jnp.zeros((0, t, 3, 3)), zero, empty,
                           end_map), jnp.swapaxes(end_block, 2, 3)
-    first, last = anchor[:-1], off[-1]
+    first, last = anchor[:inner], off[-1]
+    k = first.shape[0]
     pivots = _eliminate(diag[1:-1], off[1:-1])
-    coupling = jnp.zeros((inner, t, 3, 6)).at[:, :, :, :3].set(jnp.swapaxes(first, -1, -2))
+    coupling = jnp.zeros((inner, t, 3, 6)).at[:k, :, :, :3].set(jnp.swapaxes(first, -1, -2))
     coupling = coupling.at[-1, :, :, 3:].set(last)
     fill = _tridiagonal_solve(pivots, off[1:-1], coupling)
-    pull_a = jnp.sum(_mm(first, fill), axis=0)  # (t, 3, 6)
+    pull_a = jnp.sum(_mm(first, fill[:k]), axis=0)  # (t, 3, 6)
     pull_b = _mm(jnp.swapaxes(last, -1, -2), fill[-1])
     condensed = jnp.stack([jnp.stack([diag[0], direct], 1), jnp.stack([jnp.swapaxes(direct, -1, -2), diag[-1]], 1)], 1)
     condensed = jnp.swapaxes(condensed, 2, 3) - jnp.stack([pull_a, pull_b], 1).reshape(t, 2, 3, 2, 3)
@@ -180,7 +183,8 @@ def _interface_rhs(chain, inner_rhs):
     if chain.pivots.shape[0] == 0:
         return jnp.moveaxis(inner_rhs, 1, 0), 0.0
     y = _tridiagonal_solve(chain.pivots, chain.off, jnp.moveaxis(inner_rhs, 1, 0)[..., None])[..., 0]
-    pull = jnp.stack([jnp.sum(chain.first * y[:, :, None, :], axis=(0, -1)),
+    k = chain.first.shape[0]
+    pull = jnp.stack([jnp.sum(chain.first * y[:k, :, None, :], axis=(0, -1)),
                       jnp.sum(jnp.swapaxes(chain.last, -1, -2) * y[-1][:, None, :], -1)], 1)  # (t, 2, 3)
     return y, jnp.einsum("tag,tax->gx", chain.ends, pull)
 
