@@ -12,6 +12,8 @@ step that fails; written to ``results/error_profile.txt`` (or ``--out``).
     python benchmarks/error_profile.py                         # paper case, alpha = 30 deg, nominal start
     python benchmarks/error_profile.py --start equilibrium --duration 600
     python benchmarks/error_profile.py --start equilibrium --method ros34pw2 --rtol 1e-6
+    python benchmarks/error_profile.py --config examples/deployment_1km_10km.toml --rtol 1e-7 \
+        --duration 8000 --chunk 500 --dt-max 2
 """
 
 import argparse
@@ -27,6 +29,7 @@ from esail_jax.dynamics import project, vector_field
 from esail_jax.integrate import SOLVERS
 from esail_jax.model import model_from_config
 from esail_jax.simulate import solve
+from esail_jax.deployment import deployment_segments
 from esail_jax.system import assemble
 
 from _table import write_table
@@ -79,26 +82,41 @@ def main():
     p.add_argument("--rtol", type=float, default=1e-8, help="rtol = atol")
     p.add_argument("--dt-min", type=float, default=0.005)
     p.add_argument("--dt-max", type=float, default=5.0)
+    p.add_argument("--config", default=None,
+                   help="a TOML case instead of the paper's (--alpha and --start then unused); a deploying "
+                        "one tries its steps on the system of the deployment segment reached")
     p.add_argument("--out", default="results/error_profile.txt")
     args = p.parse_args()
 
-    cfg = es.default_config().replace(**{"attitude.sail_angle_deg": args.alpha, "initial.state": args.start,
-                                         "output.duration": args.chunk, "output.save_interval": args.chunk,
-                                         "output.progress": False, "solver.method": args.method,
-                                         "solver.rtol": args.rtol, "solver.atol": args.rtol})
+    chosen = {"output.duration": args.chunk, "output.save_interval": args.chunk, "output.progress": False,
+              "solver.method": args.method, "solver.rtol": args.rtol, "solver.atol": args.rtol}
+    if args.config is None:
+        cfg = es.default_config().replace(**{"attitude.sail_angle_deg": args.alpha, "initial.state": args.start,
+                                             **chosen})
+        case = f"paper case, alpha = {args.alpha:g} deg, {args.start} start"
+    else:
+        cfg = es.load_config(args.config).replace(**chosen)
+        case = args.config
     model = model_from_config(cfg)
-    system = assemble(model.structure, model.params)
     rtol, atol = float(model.controls.rtol), float(model.controls.atol)
     term, solver = diffrax.ODETerm(vector_field), SOLVERS[args.method]()
 
+    def system_at(t):
+        """The System integrated at ``t`` (s): a deploying sail's changes at every node release."""
+        if not model.structure.deployment:
+            return assemble(model.structure, model.params)
+        bounds, segments = deployment_segments(model.structure, model.params, jnp.asarray(args.duration))
+        k = min(int(np.searchsorted(np.asarray(bounds), t, side="right")) - 1, len(bounds) - 2)
+        return assemble(model.structure, model.params, jax.tree.map(lambda x: x[k], segments))
+
     @jax.jit
-    def trial(t, y, dt):
+    def trial(t, y, dt, system):
         state = solver.init(term, t, t + dt, y, system)
         y1, err, _, _, _ = solver.step(term, t, t + dt, y, system, state, False)
         return project(y1, system, t + dt), err
 
     dts = np.geomspace(args.dt_min, args.dt_max, 25)
-    lines = [f"error profile: {args.method}, paper case, alpha = {args.alpha:g} deg, {args.start} start, rtol {rtol:g}, atol {atol:g}",
+    lines = [f"error profile: {args.method}, {case}, rtol {rtol:g}, atol {atol:g}",
              "t (s) | largest passing dt (s) | steps taken in the chunk | error shares at the first failing dt (> 5 %)"]
     y, t = None, 0.0
     while t < args.duration - 1e-9:
@@ -107,8 +125,9 @@ def main():
         sol = solve(chunk, y)
         y, t = sol.final, float(sol.t_end)
         passing, fail = 0.0, None
+        system = system_at(t)
         for dt in dts:
-            y1, err = trial(t, y, dt)
+            y1, err = trial(t, y, dt, system)
             norm, sh = shares(y, y1, err, rtol, atol, model.structure)
             if norm <= 1.0:
                 passing = dt

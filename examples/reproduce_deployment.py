@@ -18,7 +18,7 @@ the same budget with the inertia of the model's own spinning sail at the
 final length once the reel-out stops (its spinning equilibrium, where the
 auxiliary chords bow outward), which is what the simulation follows.
 
-    python examples/reproduce_deployment.py                          # the paper's sail (~4-6 min on 2 cores)
+    python examples/reproduce_deployment.py                          # the paper's sail (~5 min on 2 cores)
     python examples/reproduce_deployment.py --duration 3600          # the first hour
     python examples/reproduce_deployment.py --budget-only            # the rigid budget alone (seconds)
     python examples/reproduce_deployment.py --load deployment_results/deployment.nc   # measure a run again
