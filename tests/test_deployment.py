@@ -131,10 +131,10 @@ def test_node_insertion_moves_with_the_paid_out_tether(model):
     (t = 105 s): the new node lies on the chord where its outer ``l_e``
     begins (1e-12), every other coordinate is unchanged (exactly), and its
     velocity is the paid-out tether's: that of the two-element sail's own
-    paying-out equilibrium at the same time, to 2 % of the reel speed
-    (measured 0.5 %; the two equilibria differ by their strain). The root
+    paying-out equilibrium at the same time, to 1e-3 of the reel speed
+    (measured 1.9e-5; the two equilibria differ by their strain). The root
     element's linear velocity field alone gives the node half the reel
-    speed too little (50 %): that is what made every release ring.
+    speed too little (measured 0.50): that is what made every release ring.
     """
     structure, params, bounds, segments = model
     before = assemble(structure, params, _segment(segments, 1))  # [5, 105] s, one element deployed
@@ -153,7 +153,7 @@ def test_node_insertion_moves_with_the_paid_out_tether(model):
     assert float(jnp.max(jnp.abs(new.q[:, cols] - anchor - frac * chord))) < 1e-12 * L1
     steady = initial.start(after.at(t), "equilibrium")
     miss = float(jnp.max(jnp.linalg.norm(new.qd[:, cols] - steady.qd[:, cols], axis=0)))
-    assert miss < 0.02 * SPEED, miss
+    assert miss < 1e-3 * SPEED, miss
 
 
 def test_run_conserves_angular_momentum_and_spins_down(run):
