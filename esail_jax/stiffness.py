@@ -302,7 +302,7 @@ def _tether_forces(y, system):
 
 
 def time_derivative(t, y, system):
-    """``df/dt`` (a :class:`State`, 1/s units of ``f``) of the tethers' forces at fixed state, or None.
+    """``df/dt`` of the tethers' forces at a fixed state (a :class:`State`: zero, m/s^3), or None.
 
     Only a deploying sail's tether forces depend on time: its root elements
     (and the auxiliary end elements) grow, which moves the equilibrium of the
