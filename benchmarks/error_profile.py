@@ -101,11 +101,14 @@ def main():
     rtol, atol = float(model.controls.rtol), float(model.controls.atol)
     term, solver = diffrax.ODETerm(vector_field), SOLVERS[args.method]()
 
+    standing = None if model.structure.deployment else assemble(model.structure, model.params)
+    if model.structure.deployment:
+        bounds, segments = deployment_segments(model.structure, model.params, jnp.asarray(args.duration))
+
     def system_at(t):
         """The System integrated at ``t`` (s): a deploying sail's changes at every node release."""
-        if not model.structure.deployment:
-            return assemble(model.structure, model.params)
-        bounds, segments = deployment_segments(model.structure, model.params, jnp.asarray(args.duration))
+        if standing is not None:
+            return standing
         k = min(int(np.searchsorted(np.asarray(bounds), t, side="right")) - 1, len(bounds) - 2)
         return assemble(model.structure, model.params, jax.tree.map(lambda x: x[k], segments))
 

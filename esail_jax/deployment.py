@@ -70,12 +70,12 @@ def insert_node(state, system, length, new_active):
     node = ne - new_active + 1  # 1-based free node index
     cols = 4 + ne * jnp.arange(m) + node - 1
 
-    def place(q):
+    def anchor_and_chord(q):
         anchor = q[:, :4] @ system.anchor_coeffs
         return anchor, q[:, cols + 1] - anchor
 
-    anchor, chord = place(state.q)
-    anchor_d, chord_d = place(state.qd)
+    anchor, chord = anchor_and_chord(state.q)
+    anchor_d, chord_d = anchor_and_chord(state.qd)
     outward = chord / jnp.maximum(jnp.linalg.norm(chord, axis=0), 1e-300)  # (no release: unused, kept finite)
     q = state.q.at[:, cols].set(anchor + frac * chord)
     qd = state.qd.at[:, cols].set(anchor_d + frac * chord_d + (1.0 - frac) * p.deployment_speed * outward)

@@ -109,7 +109,7 @@ def status_code(result):
 
 
 STOPPED = diffrax.RESULTS.max_steps_rejected
-"""The result a watched solve ends with on a stop request. diffrax has no result for a
+"""The result an interruptible solve ends with on a stop request. diffrax has no result for a
 stop from outside, and a step's ``event_occurred`` is overridden by the controller's
 result, so the step reports ``max_steps_rejected``, which only diffrax's
 ``ClipStepSizeController`` produces otherwise (never used here)."""
@@ -212,7 +212,7 @@ def _ask_host(accepted):
 
 
 @functools.cache
-def stepper(method: str, after: Callable, watched: bool = False, switches: Callable | None = None):
+def stepper(method: str, after: Callable, interruptible: bool = False, switches: Callable | None = None):
     """diffrax's ``method`` whose every step ends with ``after``.
 
     ``after(t0, t1, y0, y1, y_error, args, solver_state) -> (y1, y_error, solver_state)``
@@ -220,7 +220,7 @@ def stepper(method: str, after: Callable, watched: bool = False, switches: Calla
     ``after`` and ``switches`` are module-level functions (they are part of
     the class identity, so one class, and one compile, serves every call).
 
-    ``watched``: the solver state also counts accepted steps (a rejected
+    ``interruptible``: the solver state also counts accepted steps (a rejected
     step's state is discarded, so the count holds), and every
     :data:`WATCH_EVERY` of them the step asks the host whether to stop
     (:func:`_ask_host`); a stop ends the solve after this step (once
@@ -237,7 +237,7 @@ def stepper(method: str, after: Callable, watched: bool = False, switches: Calla
     def init(self, terms, t0, t1, y0, args):
         state = base.init(self, terms, t0, t1, y0, args)
         extra = {}
-        if watched:
+        if interruptible:
             extra["accepted"] = jnp.zeros((), jnp.int64)
         if switches is not None:
             extra["pattern"] = switches(t0, y0, args)
@@ -247,15 +247,15 @@ def stepper(method: str, after: Callable, watched: bool = False, switches: Calla
 
     def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
         extra = {}
-        if watched or switches is not None:
+        if interruptible or switches is not None:
             solver_state, extra = solver_state
-        if watched:
+        if interruptible:
             stop = _ask_host(extra["accepted"])
         y1, y_error, dense_info, solver_state, result = base.step(
             self, terms, t0, t1, y0, args, solver_state, made_jump
         )
         y1, y_error, solver_state = after(t0, t1, y0, y1, y_error, args, solver_state)
-        if watched:
+        if interruptible:
             result = diffrax.RESULTS.where(stop, STOPPED, result)
             extra = {**extra, "accepted": extra["accepted"] + 1}
         if switches is not None:
@@ -266,7 +266,7 @@ def stepper(method: str, after: Callable, watched: bool = False, switches: Calla
                      "first_crossing": jax.lax.stop_gradient(first)}
         return y1, y_error, dense_info, (solver_state, extra) if extra else solver_state, result
 
-    name = f"{'Watched' if watched else 'Stepped'}{'Switching' if switches else ''}{base.__name__}"
+    name = f"{'Watched' if interruptible else 'Stepped'}{'Switching' if switches else ''}{base.__name__}"
     return type(name, (base,), {"init": init, "step": step})
 
 

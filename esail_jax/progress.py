@@ -1,7 +1,7 @@
 """A run's progress bar: simulated time, the mean step, steps taken, time left.
 
 Fed by :func:`esail_jax.simulate.simulate` after each segment of the run
-(:func:`esail_jax.integrate.segment_ends`) with the time reached and the
+(at most :data:`esail_jax.integrate.SEGMENT_STEPS` steps) with the time reached and the
 step counts so far; it redraws at most every ``refresh`` seconds of wall time.
 """
 

@@ -13,11 +13,11 @@ import pytest
 
 import esail_jax as es
 from esail_jax import initial, rosenbrock, stiffness, tether
-from esail_jax.dynamics import State, ends, main_stiffness
+from esail_jax.dynamics import State
 from esail_jax.gradients import observables_fn
 from esail_jax.model import model_from_config
 from esail_jax.simulate import solve
-from esail_jax.system import Segment, assemble, chain_forces, nodes, scatter
+from esail_jax.system import Segment, assemble
 from sails import small_sail, tiny_gradient_sail
 
 N_SAVES = 13
@@ -112,16 +112,7 @@ def test_time_derivative_of_a_stiff_moving_equilibrium():
 
 def _tether_force(q, qd, system):
     """Generalized force (3, n) of the tethers' internal forces alone (what ``W`` linearises)."""
-    s, p = system.structure, system.params
-    _, main, aux = nodes(q, s, system.anchor_coeffs, system.active)
-    _, main_d, aux_d = nodes(qd, s, system.anchor_coeffs, system.active)
-    l0, ea = main_stiffness(system)
-    f_main = chain_forces(*tether.internal_forces(*ends(main), *ends(main_d), l0, ea, p.main_damping))
-    f_aux = jnp.zeros_like(aux)
-    if s.aux:
-        f_aux = chain_forces(*tether.internal_forces(*ends(aux), *ends(aux_d), system.l0_aux, system.ea_aux,
-                                                    p.aux_damping))
-    return scatter(jnp.zeros((3, 4)), f_main, f_aux, s, system.anchor_coeffs, system.active)
+    return stiffness._tether_forces(State(q, qd), system)
 
 
 @pytest.mark.parametrize(
