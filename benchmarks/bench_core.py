@@ -122,7 +122,7 @@ def step_cost(count, elements, steps, repeats):
     """Median wall time per fixed step (s) of a Dopri8 fixed-step run of ``steps`` steps."""
     cfg = es.default_config().replace(**{
         "main_tether.count": count, "main_tether.elements": elements,
-        "aux_tether.enabled": count >= 3, "solver.adaptive": False, "solver.dt0": 0.01,
+        "aux_tether.enabled": count >= 3, "solver.method": "dopri8", "solver.adaptive": False, "solver.dt0": 0.01,
         "output.duration": 0.01 * steps, "output.save_interval": 0.01 * steps, "output.progress": False,
     })
     model = model_from_config(cfg)
@@ -140,7 +140,7 @@ def main():
     ap.add_argument("--duration", type=float, default=54000.0, help="simulated seconds of the paper case")
     ap.add_argument("--elements", type=int, default=10, help="main-tether elements of the paper case")
     ap.add_argument("--start", default="unstretched", choices=("unstretched", "equilibrium"))
-    ap.add_argument("--methods", default="dopri8:1e-8,ros34pw2:1e-8,ros34pw2:1e-9,ros34pw3:1e-7",
+    ap.add_argument("--methods", default="rk4:1e-8,rk4:1e-7,dopri8:1e-8,bosh3:1e-8,tsit5:1e-8,ros34pw2:1e-7,ros34pw2:3e-8",
                     help="comma-separated method:rtol (atol = rtol)")
     ap.add_argument("--reference-rtol", type=float, default=1e-10, help="Dopri8 reference (0: no accuracy columns)")
     ap.add_argument("--steps", type=int, default=200, help="fixed steps per cost-per-step sample")
@@ -159,7 +159,8 @@ def main():
     ]
     ref = None
     if args.reference_rtol > 0:
-        cfg = paper_case(args.duration, args.elements, **{"initial.state": args.start, "solver.rtol": args.reference_rtol,
+        cfg = paper_case(args.duration, args.elements, **{"initial.state": args.start, "solver.method": "dopri8",
+                                                          "solver.rtol": args.reference_rtol,
                                                           "solver.atol": args.reference_rtol})
         _, ref_s, sol = timed_solve(cfg)
         ref = sol.observables

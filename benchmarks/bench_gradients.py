@@ -62,7 +62,7 @@ def config(args):
         "aux_tether.elements": args.aux_elements, "attitude.sail_angle_deg": 30.0,
         "control.mode": "hub+remote", "control.gain_hub": 10.0, "control.gain_remote": 10.0,
         "control.saturation": "smooth", "solver.tension_model": "smooth",
-        "initial.state": "equilibrium", "solver.max_steps": args.max_steps,
+        "initial.state": "equilibrium", "solver.method": "dopri8", "solver.max_steps": args.max_steps,
         "output.duration": 600.0, "output.save_interval": 60.0, "output.progress": False,
     })
 

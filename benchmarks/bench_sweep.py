@@ -1,7 +1,7 @@
 """Sweep throughput: members per second against batch size, against one run at a time.
 
-A small sail (4 tethers x 4 elements, 1 km, aux ring, Dopri8, rtol = atol
-= 1e-8, ``--duration`` s) with the sail angle varied across the batch.
+A small sail (4 tethers x 4 elements, 1 km, aux ring, ``--method`` (default
+Dopri8), rtol = atol = 1e-8, ``--duration`` s) with the sail angle varied across the batch.
 For batch sizes 1, 8, 64, 256 (``--batches``) it measures, on one device:
 compile time of the block solve, run time (median of ``--repeats`` after a
 warm-up), members per second, simulated seconds per wall second per member,
@@ -32,8 +32,9 @@ from esail_jax.model import model_from_config
 from esail_jax.simulate import solve
 
 
-def small_sail(duration, fixed):
+def small_sail(duration, fixed, method="dopri8"):
     return es.default_config().replace(**{
+        "solver.method": method,
         "main_tether.count": 4, "main_tether.elements": 4, "main_tether.length": 1000.0,
         "attitude.sail_angle_deg": 30.0, "output.duration": duration,
         "output.save_interval": min(10.0, duration), "output.progress": False,
@@ -79,16 +80,17 @@ def main():
     parser.add_argument("--batches", type=int, nargs="+", default=[1, 8, 64, 256])
     parser.add_argument("--mode", choices=sw.MODES, default="shared")
     parser.add_argument("--fixed", action="store_true", help="fixed steps of 0.01 s instead of adaptive")
+    parser.add_argument("--method", default="dopri8", help="solver.method of every run")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--out", default=os.path.join("results", "bench_sweep.txt"))
     args = parser.parse_args()
 
-    cfg = small_sail(args.duration, args.fixed)
+    cfg = small_sail(args.duration, args.fixed, args.method)
     device = jax.devices()[0]
     lines = [
         f"esail_jax sweep benchmark: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
         f"device {device.platform}:{device.device_kind}, jax {jax.__version__}",
-        f"small sail 4 x 4 elements, 1 km, aux ring, dopri8 {'fixed 0.01 s' if args.fixed else 'adaptive 1e-8'}, "
+        f"small sail 4 x 4 elements, 1 km, aux ring, {args.method} {'fixed 0.01 s' if args.fixed else 'adaptive 1e-8'}, "
         f"{args.duration:g} s simulated; mode {args.mode}; medians of {args.repeats}",
         "",
     ]

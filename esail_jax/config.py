@@ -135,11 +135,12 @@ _NONNEG = {"lo": 0.0}
 _MASS_MATRIX = ("consistent", "lumped")
 SOLVER_CLASSES: Mapping[str, str] = MappingProxyType({
     "tsit5": "Tsit5", "dopri5": "Dopri5", "dopri8": "Dopri8", "heun": "Heun",
-    "bosh3": "Bosh3", "ralston": "Ralston", "midpoint": "Midpoint", "euler": "Euler",
+    "bosh3": "Bosh3", "ralston": "Ralston", "midpoint": "Midpoint", "euler": "Euler", "rk4": "RK4",
     "ros34pw2": "Ros34PW2", "ros34pw3": "Ros34PW3",
 })
-"""``solver.method`` -> the solver class name: diffrax's explicit Runge-Kutta methods, and the
-linearly implicit Rosenbrock-W methods of ``esail_jax.rosenbrock`` (``esail_jax.integrate.SOLVERS`` holds the classes)."""
+"""``solver.method`` -> the solver class name: diffrax's explicit Runge-Kutta methods, the adaptive classical
+RK4 of ``esail_jax.rk4``, and the linearly implicit Rosenbrock-W methods of ``esail_jax.rosenbrock``
+(``esail_jax.integrate.SOLVERS`` holds the classes)."""
 
 SECTION_DOCS: Mapping[str, str] = MappingProxyType(
     {
@@ -251,7 +252,7 @@ _SCHEMA: dict[str, dict[str, Key]] = {
         "state": _s("equilibrium", "Start from the spinning static equilibrium (the default: it reproduces the paper's steady sail) or from unstretched tethers at zero tension (the paper's stated start; the undamped hub then tumbles within ~1000 s, docs/model.md section 6).", ("unstretched", "equilibrium"), structural=True),
     },
     "solver": {
-        "method": _s("dopri8", "Time integration method: an explicit Runge-Kutta method of diffrax, or a linearly implicit Rosenbrock-W method (ros34pw2, ros34pw3) with the tethers' axial stiffness implicit.", SOLVER_CLASSES, structural=True),
+        "method": _s("rk4", "Time integration method: rk4 (the classical fourth-order Runge-Kutta method, adaptive: the fastest where the tethers' axial waves are not excited, as from the spinning equilibrium), another explicit Runge-Kutta method of diffrax (dopri8: where axial waves are excited and must be resolved, as from unstretched tethers or after a reel stop), or a linearly implicit Rosenbrock-W method (ros34pw2, ros34pw3) with the tethers' axial stiffness implicit.", SOLVER_CLASSES, structural=True),
         "adaptive": _b(True, "Adaptive step size (PID controller) or fixed steps of dt0.", structural=True),
         "rtol": _f(1e-8, "1", "Relative tolerance of the step-size controller.", lo=0.0, lo_open=True, hi=1.0, hi_open=True),
         "atol": _f(1e-8, "1", "Absolute tolerance of the step-size controller.", **_POS),

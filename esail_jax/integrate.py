@@ -26,13 +26,15 @@ import jax.numpy as jnp
 import numpy as np
 from jax.experimental import io_callback
 
-from . import rosenbrock, watch
+from . import rk4, rosenbrock, watch
 from .config import SOLVER_CLASSES
 from .dynamics import State, project, taut, vector_field
 from .observables import observe
 
-SOLVERS = {name: getattr(rosenbrock if cls.startswith("Ros") else diffrax, cls) for name, cls in SOLVER_CLASSES.items()}
-"""``solver.method`` -> solver class: diffrax's, or :mod:`esail_jax.rosenbrock`'s (the names are ``config.SOLVER_CLASSES``)."""
+SOLVERS = {name: getattr(rosenbrock if cls.startswith("Ros") else rk4 if cls == "RK4" else diffrax, cls)
+           for name, cls in SOLVER_CLASSES.items()}
+"""``solver.method`` -> solver class: diffrax's, :mod:`esail_jax.rk4`'s or :mod:`esail_jax.rosenbrock`'s
+(the names are ``config.SOLVER_CLASSES``)."""
 
 ADJOINTS = {
     "checkpoint": diffrax.RecursiveCheckpointAdjoint,

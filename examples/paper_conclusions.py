@@ -392,11 +392,15 @@ def render(numbers):
         "- Sections 3.1-3.3: the example files `no_thrust`, `sail_angle_0`, `sail_angle_30`, `type_I`, "
         "`type_II`, `type_III`: Table 1's sail, 12 x 10 main and 12 x 4 aux elements, 15 h, "
         "saved every 60 s, from the spinning equilibrium (the default start, model.md section 6: "
-        "from the nominal-length start the undamped hub tumbles). Dopri8, rtol = atol = 1e-8.",
-        "- Section 3.4: the five `control_*` files, 10 h from the spinning equilibrium at 0.004 rad/s.",
+        "from the nominal-length start the undamped hub tumbles). RK4 (the default method), rtol = atol = 1e-8.",
+        "- Section 3.4: the five `control_*` files, 10 h from the spinning equilibrium at 0.004 rad/s "
+        "(the four hub-torque files with Dopri8, the hub + remote-unit file with RK4; rtol = atol = 1e-8).",
         "- Section 3.5: `deployment_1km_10km`: the 12 main tethers reeled out from 1 to 10 km at "
         "0.5 m/s, 10 h with hub and remote-unit control, from the spinning equilibrium at 1 km "
-        "paying out at the reel speed, with the rigid-sail momentum budget (`reproduce_deployment.py`).",
+        "paying out at the reel speed, Dopri8 at rtol = atol = 1e-7, with the rigid-sail momentum budget "
+        "(`reproduce_deployment.py`).",
+        "- Wall times: two cases at a time on the 2-core machine for the RK4 runs, so each is slower than "
+        "alone (the 15 h `sail_angle_30` alone: docs/performance.md).",
         "",
         "| case | status | simulated (h) | steps (rejected) | wall (s) |",
         "| --- | --- | --- | --- | --- |",

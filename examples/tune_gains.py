@@ -36,7 +36,7 @@ def base_config(args, duration, save):
         "main_tether.count": args.count, "main_tether.elements": args.elements, "aux_tether.elements": 1,
         "control.mode": "hub+remote", "control.gain_hub": 10.0, "control.gain_remote": 10.0,
         "control.saturation": "smooth", "solver.tension_model": "smooth", "initial.state": "equilibrium",
-        "solver.rtol": 1e-7, "solver.atol": 1e-7,
+        "solver.method": "dopri8", "solver.rtol": 1e-7, "solver.atol": 1e-7,
         "output.duration": duration, "output.save_interval": save, "output.progress": False,
     })
 

@@ -35,7 +35,7 @@ def base_config(args, offset):
         "main_tether.count": args.count, "main_tether.elements": args.elements, "aux_tether.elements": 1,
         "attitude.sail_angle_deg": 30.0, "attitude.spin_plane_offset": offset,
         "solver.tension_model": "smooth", "initial.state": "equilibrium",
-        "solver.rtol": 1e-7, "solver.atol": 1e-7,
+        "solver.method": "dopri8", "solver.rtol": 1e-7, "solver.atol": 1e-7,
         "output.duration": args.window, "output.save_interval": 20.0, "output.progress": False,
     })
 

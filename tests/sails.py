@@ -6,9 +6,10 @@ import esail_jax as es
 SMALL = {
     "main_tether.count": 4, "main_tether.length": 1000.0, "main_tether.elements": 4,
     "aux_tether.elements": 2, "output.progress": False, "solver.rtol": 1e-7, "solver.atol": 1e-7,
-    "initial.state": "unstretched",
+    "initial.state": "unstretched", "solver.method": "dopri8",
 }
-"""4 tethers x 4 elements of 1 km, a 2-element aux ring: the dynamics, failure and checkpoint tests."""
+"""4 tethers x 4 elements of 1 km, a 2-element aux ring: the dynamics, failure and checkpoint tests
+(Dopri8: from unstretched tethers the axial waves must be resolved, where order 8 pays)."""
 
 TINY_GRADIENT = {
     "main_tether.count": 3, "main_tether.length": 1000.0, "main_tether.elements": 2,

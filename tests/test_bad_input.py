@@ -99,7 +99,7 @@ BAD_TOML = [
     ("sail angle < -180", "[attitude]\nsail_angle_deg = -270\n", ["attitude.sail_angle_deg", "[-180, 180]"]),
     ("unknown configuration", "[attitude]\nconfiguration = 'IV'\n", ["attitude.configuration", "'III'"]),
     ("spin-plane offset", "[attitude]\nspin_plane_offset = 5e3\n", ["attitude.spin_plane_offset", "[-1000, 1000]"]),
-    ("unknown solver", "[solver]\nmethod = 'rk4'\n", ["solver.method = 'rk4'", "'dopri8'"]),
+    ("unknown solver", "[solver]\nmethod = 'rk5'\n", ["solver.method = 'rk5'", "'dopri8'"]),
     ("solver case", "[solver]\nmethod = 'Dopri8'\n", ["solver.method", "did you mean 'dopri8'"]),
     ("unknown mass matrix", "[main_tether]\nmass_matrix = 'diagonal'\n", ["main_tether.mass_matrix", "'lumped'"]),
     ("unknown initial state", "[initial]\nstate = 'relaxed'\n", ["initial.state", "'equilibrium'"]),

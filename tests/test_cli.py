@@ -183,7 +183,7 @@ def test_run_output_check_precedes_the_simulation(tmp_path):
 
 def test_module_entry_point_reports_bad_config(tmp_path):
     path = tmp_path / "bad.toml"
-    path.write_text("[solver]\nmethod = 'rk4'\n")
+    path.write_text("[solver]\nmethod = 'rk5'\n")
     proc = _python(tmp_path, "-m", "esail_jax.cli", "check", str(path))
     assert proc.returncode == 2
     assert "solver.method" in proc.stderr and "Traceback" not in proc.stderr

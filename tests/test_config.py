@@ -164,7 +164,7 @@ BAD_CONFIGS = [
     ({"attitude": {"sail_angle_deg": 181}}, "attitude.sail_angle_deg", "[-180, 180]"),
     ({"attitude": {"configuration": "IV"}}, "attitude.configuration", "'III'"),
     ({"attitude": {"spin_plane_offset": 2e3}}, "attitude.spin_plane_offset", "[-1000, 1000]"),
-    ({"solver": {"method": "rk4"}}, "solver.method", "'dopri8'"),
+    ({"solver": {"method": "rk5"}}, "solver.method", "'dopri8'"),
     ({"solver": {"method": 5}}, "solver.method", "string"),
     ({"solver": {"rtol": 1.0}}, "solver.rtol", "(0, 1)"),
     ({"solver": {"max_steps": 0}}, "solver.max_steps", "[1, 1e+12]"),

@@ -61,6 +61,7 @@ def base_config(**overrides):
         "control.max_force": F_MAX,
         "solver.rtol": 1e-9,
         "solver.atol": 1e-9,
+        "solver.method": "dopri8",
         "output.progress": False,
     }
     base.update(overrides)

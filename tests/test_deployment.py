@@ -29,7 +29,7 @@ def _config(**extra):
         "deployment.speed": SPEED, "deployment.start": START,
         "environment.gravity": False, "environment.thrust": False,
         "output.duration": DURATION, "output.save_interval": 5.0, "output.progress": False,
-        "solver.rtol": 1e-9, "solver.atol": 1e-9, **extra,
+        "solver.rtol": 1e-9, "solver.atol": 1e-9, "solver.method": "dopri8", **extra,
     })
 
 

@@ -40,7 +40,7 @@ def case(start):
         "main_tether.count": 4, "main_tether.length": 100.0, "main_tether.elements": 1,
         "control.mode": "hub", "control.gain_hub": 1.0, "attitude.sail_angle_deg": 30.0,
         "attitude.spin_plane_offset": 0.2, "solver.rtol": 1e-10, "solver.atol": 1e-10,
-        "initial.state": start, "output.progress": False,
+        "initial.state": start, "output.progress": False, "solver.method": "dopri8",
     })
 
 

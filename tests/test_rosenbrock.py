@@ -237,7 +237,8 @@ SERIES = ("spin_rate", "hub_spin_rate", "coning_angle_mean", "nutation_angle", "
 
 @pytest.fixture(scope="module")
 def thrust_runs():
-    """alpha = 30 deg from the spinning equilibrium, 120 s: the reference and ROS34PW2.
+    """alpha = 30 deg from the spinning equilibrium, 120 s: the reference, ROS34PW2 and RK4 (the
+    default method, at the default rtol).
 
     (ROS34PW3 shares every part but its tableau, checked by the order test; at rtol 1e-7 it
     measured 8.5e-5 of the hub spin's swing here.)
@@ -246,19 +247,22 @@ def thrust_runs():
     return {
         "reference": _run("dopri8", 1e-10, "equilibrium", 120.0, **kw),
         "ros34pw2": _run("ros34pw2", 1e-9, "equilibrium", 120.0, **kw),
+        "rk4": _run("rk4", 1e-8, "equilibrium", 120.0, **kw),
     }
 
 
-def test_thrust_case_matches_the_explicit_reference(thrust_runs):
+@pytest.mark.parametrize("method", ["ros34pw2", "rk4"])
+def test_thrust_case_matches_the_explicit_reference(thrust_runs, method):
     """The accuracy contract, reduced sail: spin rates, coning, nutation, root tensions and thrust
     within 1e-3 of each series' swing of the Dopri8 reference at rtol 1e-10.
 
     The hub's spin rate swings by only 2.3e-7 rad/s in these 120 s, so it sets the tolerance:
     ROS34PW2 needs rtol 1e-9 (measured: 1.2e-4 of the swing; 1.3e-3 at 1e-8). Every other
     series is within 1.4e-4 (the nutation angle, near zero here, is the least well conditioned).
+    RK4 at rtol 1e-8 (5 495 steps) measured 3.6e-4 on the nutation angle and at most 2.5e-6 elsewhere.
     """
     ref, _ = thrust_runs["reference"]
-    obs, _ = thrust_runs["ros34pw2"]
+    obs, _ = thrust_runs[method]
     for name in SERIES:
         a, b = obs[name], ref[name]
         swing = np.ptp(b, axis=0).max()
@@ -266,30 +270,33 @@ def test_thrust_case_matches_the_explicit_reference(thrust_runs):
         assert np.abs(a - b).max() <= 1e-3 * swing, (name, np.abs(a - b).max() / swing)
 
 
-def test_free_flight_conserves_and_keeps_the_constraints():
-    """No thrust, gravity or control, ROS34PW2 at rtol 1e-7 from the spinning equilibrium, 120 s.
+@pytest.mark.parametrize("method, energy_bound, momentum_bound", [("ros34pw2", 1e-5, 1e-5), ("rk4", 1e-9, 1e-12)])
+def test_free_flight_conserves_and_keeps_the_constraints(method, energy_bound, momentum_bound):
+    """No thrust, gravity or control, rtol 1e-7 from the spinning equilibrium, 120 s.
 
-    The method conserves neither energy nor angular momentum exactly; they drift by its local
-    errors, 205 steps of ~rtol each. Measured: energy 1.6e-4 J of 57 J (2.7e-6), angular
-    momentum 1.4e-6 relative (Dopri8 at the same rtol, 2 316 steps: 1e-9 J and 1e-15). Bounds:
-    energy 1e-5 of the spin kinetic energy (~48 J, the Dopri8 test's bound) and angular
-    momentum 1e-5 relative; the hub constraint residual at or below 1e-10 (the projection after
-    every step; measured 1e-14)."""
-    obs, _ = _run("ros34pw2", 1e-7, "equilibrium", 120.0,
+    Neither method conserves energy or angular momentum exactly; they drift by its local errors.
+    ROS34PW2, 205 steps of ~rtol each, measured: energy 1.6e-4 J of 57 J (2.7e-6), angular
+    momentum 1.4e-6 relative; bounds 1e-5 of the spin kinetic energy (~48 J, the Dopri8 test's
+    bound) and 1e-5 relative. RK4, 3 241 steps at its stability limit, far inside the tolerance:
+    energy 1.7e-11 relative, angular momentum 2e-14; bounds 1e-9 and 1e-12 (Dopri8 at the same
+    rtol, 2 352 steps: 3e-12 and 1e-15). The hub constraint residual stays at or below 1e-10 (the
+    projection after every step; measured 2e-16)."""
+    obs, _ = _run(method, 1e-7, "equilibrium", 120.0,
                   **{"environment.thrust": False, "environment.gravity": False})
     e, h = obs["energy"], obs["angular_momentum"]
-    assert np.abs(e - e[0]).max() < 1e-5 * 0.5 * 4 * 1.5 * (0.004 * 1001.0) ** 2
-    assert np.abs(h - h[0]).max() < 1e-5 * np.linalg.norm(h[0])
+    assert np.abs(e - e[0]).max() < energy_bound * 0.5 * 4 * 1.5 * (0.004 * 1001.0) ** 2
+    assert np.abs(h - h[0]).max() < momentum_bound * np.linalg.norm(h[0])
     assert obs["constraint_residual"].max() <= 1e-10
 
 
-def test_forward_mode_derivative_matches_finite_differences():
-    """Forward-mode derivatives through fixed ROS34PW2 steps of 0.5 s (the tiny gradient sail,
+@pytest.mark.parametrize("method, dt", [("ros34pw2", 0.5), ("rk4", 0.05)])
+def test_forward_mode_derivative_matches_finite_differences(method, dt):
+    """Forward-mode derivatives through fixed ROS34PW2 steps of 0.5 s or RK4 steps of 0.05 s (the tiny gradient sail,
     smooth switches, hub + remote control towards 0.0041 rad/s, 20 s) against central
     differences of the same discrete map, one compile: each column of d(readout)/d ln p to
     1e-5 of its norm (central differences at h = 1e-4 relative: ~1e-8 truncation, ~1e-9
     round-off)."""
-    cfg = tiny_gradient_sail(**{"solver.method": "ros34pw2", "solver.dt0": 0.5, "solver.max_steps": 64,
+    cfg = tiny_gradient_sail(**{"solver.method": method, "solver.dt0": dt, "solver.max_steps": round(20.0 / dt) + 8,
                                 "control.gain_hub": 10.0, "control.gain_remote": 10.0,
                                 "control.desired_spin_rate": 0.0041,
                                 "output.duration": 20.0, "output.save_interval": 10.0})

@@ -24,6 +24,7 @@ V0, SPEED, DENSITY, TEMP, WIRE = 2.0e4, 4.0e5, 7.3e6, 12.0, 3.69e-5
 SAIL = {
     "main_tether.count": 4, "main_tether.length": 1000.0, "main_tether.elements": 2, "aux_tether.elements": 2,
     "attitude.sail_angle_deg": 30.0, "output.progress": False, "environment.gravity": False,
+    "solver.method": "dopri8",
 }
 """4 tethers x 2 elements of 1 km, equilibrium start, no gravity (the sail flies a straight line)."""
 
