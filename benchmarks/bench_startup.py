@@ -55,9 +55,12 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=300.0, help="simulated seconds (default 300)")
     parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--method", help="solver.method (default: the config's default)")
     parser.add_argument("--out", default="results/bench_startup.txt")
     args = parser.parse_args()
     changes = {"output.duration": args.duration, "output.save_interval": 10.0, "output.progress": False}
+    if args.method:
+        changes["solver.method"] = args.method
 
     with tempfile.TemporaryDirectory() as cache:
         starts = [("cache off", fresh_process(changes, "off")),
@@ -87,7 +90,8 @@ def main():
     med = {k: statistics.median(v) for k, v in walls.items()}
 
     lines = [
-        f"esail_jax start-up and segments: paper default case, {args.duration:g} s simulated",
+        f"esail_jax start-up and segments: paper default case, {args.duration:g} s simulated"
+        + (f", solver.method = {args.method}" if args.method else ""),
         f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, JAX {jax.__version__}",
         "",
         "fresh processes, one after another:",

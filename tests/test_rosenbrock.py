@@ -1,4 +1,5 @@
-"""The linearly implicit Rosenbrock-W methods: their order, the condensed step solve, and the model.
+"""The linearly implicit Rosenbrock-W methods: their order, the condensed step solve, and the model
+(where the default RK4 is checked beside them against the same Dopri8 reference run).
 
 The small sail shares tests/sails.py's structure with the dynamics tests;
 every run here has N_SAVES saved times, so each method compiles once.
