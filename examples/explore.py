@@ -49,7 +49,7 @@ cfg = es.default_config().replace(**{
     "output.duration": 4.0,              # s
     "output.save_interval": 0.1,         # s
     "output.progress": False,
-    "solver.method": "tsit5",            # fewer stages than the default dopri8: quicker to compile
+    "solver.method": "tsit5",            # any explicit diffrax method (the default is rk4)
     "solver.rtol": 1e-6,
     "solver.atol": 1e-6,
 })

@@ -8,7 +8,7 @@ findings.txt) a table of the numbers behind the paper's statements.
 The TOML files hold the paper's full case (12 x 10 main and 12 x 4 aux
 elements, 15 h, from the spinning equilibrium), and by default this script
 runs exactly that: five 15 h runs (type_II is sail_angle_30's case and runs
-once) with the default RK4, 2.5-4 minutes each on a 2-core machine. A run whose configuration
+once) with the default RK4, about 12 minutes on a 2-core machine. A run whose configuration
 matches a NetCDF file already in ``--out`` is loaded instead of rerun, so a
 second call only redraws (``paper_conclusions.py`` runs the same cases:
 ``--out results/conclusions`` reuses its runs). ``--reduced`` runs 4 main / 2 aux elements for

@@ -38,9 +38,9 @@ from esail_jax.model import model_from_config  # noqa: E402
 LIGHT = {
     "main_tether.count": 4, "main_tether.length": 1000.0, "main_tether.elements": 2, "aux_tether.enabled": False,
     "remote_unit.mass": 0.3, "attitude.sail_angle_deg": 30.0, "output.progress": False,
-    "voltage_control.gain": 200.0, "voltage_control.margin": 0.3,
+    "voltage_control.gain": 200.0, "voltage_control.margin": 0.3, "solver.method": "dopri8",
 }
-"""The light sail of the tests (tests/test_voltage.py)."""
+"""The light sail of the tests (tests/test_voltage.py), with the method the page's numbers were measured with."""
 
 HOLD_GAIN = 20.0
 """The law's gain (1/rad) for the hours-long cases: at 200/rad the tethers' oscillation grows over hours."""
