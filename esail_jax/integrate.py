@@ -31,9 +31,9 @@ from .config import SOLVER_CLASSES
 from .dynamics import State, project, taut, vector_field
 from .observables import observe
 
-SOLVERS = {name: getattr(rosenbrock if cls.startswith("Ros") else rk4 if cls == "RK4" else diffrax, cls)
+SOLVERS = {name: next(getattr(m, cls) for m in (rk4, rosenbrock, diffrax) if hasattr(m, cls))
            for name, cls in SOLVER_CLASSES.items()}
-"""``solver.method`` -> solver class: diffrax's, :mod:`esail_jax.rk4`'s or :mod:`esail_jax.rosenbrock`'s
+"""``solver.method`` -> solver class: :mod:`esail_jax.rk4`'s, :mod:`esail_jax.rosenbrock`'s or diffrax's
 (the names are ``config.SOLVER_CLASSES``)."""
 
 ADJOINTS = {

@@ -12,11 +12,7 @@ import numpy as np
 import pytest
 
 from esail_jax.rk4 import RK4
-
-
-def _oscillator(t, y, args):
-    """A damped nonlinear oscillator (van der Pol, mu = 0.5) plus a time-dependent drive."""
-    return jnp.stack([y[1], -y[0] - 0.5 * (y[0] ** 2 - 1.0) * y[1] + 0.1 * jnp.sin(t)])
+from test_rosenbrock import _oscillator  # the driven van der Pol oscillator the W-methods' order test uses
 
 
 @jax.jit
@@ -34,6 +30,13 @@ def _one_step_error(h):
     state = solver.init(term, 0.0, h, y0, None)
     y1, err, _, _, _ = solver.step(term, 0.0, h, y0, None, state, False)
     return y1, err
+
+
+def _final_from(h):
+    """The state at t = ``h`` from (2, 0), by Dopri8 steps of h / 64 (error ~1e-20)."""
+    sol = diffrax.diffeqsolve(diffrax.ODETerm(_oscillator), diffrax.Dopri8(), 0.0, h, h / 64, jnp.array([2.0, 0.0]),
+                              stepsize_controller=diffrax.ConstantStepSize(), max_steps=64)
+    return sol.ys[-1]
 
 
 def test_order_four_on_a_nonlinear_problem():
@@ -62,13 +65,6 @@ def test_embedded_estimate_is_third_order():
     orders = np.log2(np.array(est[:-1]) / np.array(est[1:]))
     assert np.all((orders > 3.8) & (orders < 4.3)), (est, orders)
     assert share[0] < 0.5 and np.all(np.array(share[:-1]) / np.array(share[1:]) > 1.7), share
-
-
-def _final_from(h):
-    """The state at t = ``h`` from (2, 0), by Dopri8 steps of h / 64 (error ~1e-20)."""
-    sol = diffrax.diffeqsolve(diffrax.ODETerm(_oscillator), diffrax.Dopri8(), 0.0, h, h / 64, jnp.array([2.0, 0.0]),
-                              stepsize_controller=diffrax.ConstantStepSize(), max_steps=64)
-    return sol.ys[-1]
 
 
 @pytest.mark.parametrize("z, bounded", [(2.80, True), (2.85, False)])
