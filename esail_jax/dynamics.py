@@ -13,7 +13,7 @@ import jax.numpy as jnp
 from . import environment, hub, solar_wind, tether, voltage
 from .constants import MU_SUN
 from .smallops import small_matmul
-from .system import _chain_mass_action, chain_forces, element_mass_action, mass_solve, nodes, scatter
+from .system import _chain_mass_action, chain_forces, mass_solve, nodes, scatter
 
 
 class State(eqx.Module):
@@ -92,24 +92,6 @@ class Evaluation(eqx.Module):
     voltage: jax.Array  # (m,) main-tether voltages (V)
     plasma: jax.Array  # (3,) solar wind speed (m/s), electron density (m^-3), temperature (eV) at the hub
     multipliers: jax.Array  # (6,) hub constraint multipliers
-
-
-def _tidal_loads(chain, l0, rho, tidal):
-    """Consistent gravity on a chain in the linear tidal field ``tidal`` (3, 3), per element end ``(fa, fb)`` (3, t, e).
-
-    ``g(ref + x) - g(ref) = G x + O(|x|^2 / R^4)``: over a 10 km sail 100 km
-    from the reference the neglected term is ~1e-15 m/s^2. The integral of
-    ``N^T rho G x`` over linear elements is the consistent mass action on
-    ``G x``: the load is integrated exactly, whichever mass matrix is used.
-    """
-    return element_mass_action(small_matmul(tidal, chain), l0, rho, False)
-
-
-def tidal_tensor(ref, mu):
-    """Gravity-gradient tensor (3, 3) 1/s^2 at ``ref``: ``-(mu/r^3) (I - 3 rhat rhat^T)``."""
-    r2 = ref @ ref
-    rhat = ref / jnp.sqrt(r2)
-    return -mu / (r2 * jnp.sqrt(r2)) * (jnp.eye(3) - 3.0 * jnp.outer(rhat, rhat))
 
 
 def wind_at(t, sun_pos, p, model):
@@ -199,10 +181,8 @@ def evaluate(t, state, system):
             tension_aux = jnp.zeros((0, s.aux_elements))
 
     with jax.named_scope("environment"):  # element loads are summed, then gathered to nodes once
-        g_hub = p.gravity * p.hub_mass * environment.relative_gravity(ref_pos, ph[:, 0], MU_SUN)
-        tau_gg = p.gravity * hub.gravity_gradient_torque(ref_pos + ph[:, 0], frame, system.inertia_b, MU_SUN)
-        f_hub = hub.torque_force(tau_gg, ph).at[:, 0].add(g_hub)
-        tidal = p.gravity * tidal_tensor(ref_pos, MU_SUN)
+        f_hub = jnp.zeros_like(ph)
+        tidal = p.gravity * environment.tidal_tensor(ref_pos, MU_SUN)
         sun_pos = ref_pos + ph[:, 0]
         wind, plasma = wind_at(t, sun_pos, p, s.wind_model)
         if s.voltage_law == "constant":
@@ -214,14 +194,8 @@ def evaluate(t, state, system):
             volts = voltages[:, None]
         thrust_half = _thrust_loads(main, wind, plasma, volts, p)
         thrust_nodes = chain_forces(thrust_half, thrust_half)
-        tidal_a, tidal_b = _tidal_loads(main, system.l0_main, p.main_linear_density, tidal)
-        main_a, main_b = main_a + tidal_a + thrust_half, main_b + tidal_b + thrust_half
-        if s.aux:
-            tidal_a, tidal_b = _tidal_loads(aux, system.l0_aux, p.aux_linear_density, tidal)
-            aux_a, aux_b = aux_a + tidal_a, aux_b + tidal_b
+        main_a, main_b = main_a + thrust_half, main_b + thrust_half
         if s.deployment:
-            g_reel = environment.relative_gravity(ref_pos, main[:, :, 0], MU_SUN)
-            f_hub = f_hub + small_matmul(p.gravity * system.reel_mass * g_reel, system.anchor_coeffs.T)
             grow_a, grow_b = growth_flux(main_d, system.l0_main_rate, 0.0, p.main_linear_density, s.main_lumped)
             main_a, main_b = main_a + grow_a, main_b + grow_b
             if s.aux:
@@ -229,8 +203,7 @@ def evaluate(t, state, system):
                 grow_a, grow_b = growth_flux(aux_d, rate_a, system.l0_aux_rate - rate_a, p.aux_linear_density,
                                              s.aux_lumped)
                 aux_a, aux_b = aux_a + grow_a, aux_b + grow_b
-        g_ru = environment.relative_gravity(ref_pos, main[:, :, -1], MU_SUN)
-        f_main = chain_forces(main_a, main_b).at[:, :, -1].add(p.gravity * system.ru_mass * g_ru)
+        f_main = chain_forces(main_a, main_b)
         f_aux = chain_forces(aux_a, aux_b) if s.aux else jnp.zeros_like(aux)
 
     with jax.named_scope("control"):
@@ -257,7 +230,7 @@ def evaluate(t, state, system):
 
     with jax.named_scope("constraint_solve"):
         force = scatter(f_hub, f_main, f_aux, s, system.anchor_coeffs, deployed)
-        a0 = mass_solve(system, force)
+        a0 = mass_solve(system, force) + small_matmul(tidal, q)  # gravity: M^-1 (M G q) = G q
         jac = hub.constraint_jacobian(ph)
         schur = hub.constraint_schur(jac, system.mass_inv_hub[:, :4])
         beta = p.constraint_stabilization
@@ -267,7 +240,7 @@ def evaluate(t, state, system):
             + 2.0 * beta * hub.jacobian_action(jac, phd)
             + beta**2 * hub.constraints(ph, system.d)
         )
-        lam = jnp.linalg.solve(schur, rhs)
+        lam = hub.schur_solve(schur, rhs)
         accel = a0 - small_matmul(hub.jacobian_transpose_action(jac, lam), system.mass_inv_hub)
         if s.deployment:  # reeled nodes stay put (their coordinates are unused)
             m, ne = s.count, s.main_elements
@@ -276,7 +249,8 @@ def evaluate(t, state, system):
 
     with jax.named_scope("reactions"):
         _, main_dd, _ = nodes(accel, s, system.anchor_coeffs, deployed)
-        inertia = _chain_mass_action(main_dd, system.l0_main, p.main_linear_density, s.main_lumped)
+        relative = main_dd - small_matmul(tidal, main)  # f_main holds no gravity: M a - M G x
+        inertia = _chain_mass_action(relative, system.l0_main, p.main_linear_density, s.main_lumped)
         at_anchor = 1.0 - system.node_active.at[0].set(0.0)  # the anchor and the reeled nodes on it
         anchor_force = jnp.sum((f_main - inertia) * at_anchor, axis=2)
 
@@ -325,7 +299,7 @@ def project(state, system, t=0.0):
 
     def correction(p, residual):
         jac = hub.constraint_jacobian(p)
-        lam = jnp.linalg.solve(hub.constraint_schur(jac, minv_hh), residual)
+        lam = hub.schur_solve(hub.constraint_schur(jac, minv_hh), residual)
         return small_matmul(hub.jacobian_transpose_action(jac, lam), system.mass_inv_hub)
 
     q = q - correction(q[:, :4], hub.constraints(q[:, :4], system.d))

@@ -3,8 +3,9 @@
 Positions in the simulation are stored relative to a reference point moving
 on the analytic circular Kepler orbit of the initial CM (or on a straight
 line when gravity is off), so that metre-level strains are not lost in the
-1 au offset. Gravity then enters as the difference from the reference's own
-gravity, evaluated without cancellation.
+1 au offset. Gravity then enters as the tidal field of the reference point
+(:func:`tidal_tensor`), and the gravitational energy as the difference from
+the reference's own potential, evaluated without cancellation.
 """
 
 import jax.numpy as jnp
@@ -39,20 +40,22 @@ def _col(ref, x):
     return ref.reshape((3,) + (1,) * (x.ndim - 1))
 
 
-def relative_gravity(ref, x, mu):
-    """``g(ref + x) - g(ref)`` (3, ...) m/s^2 for points ``x`` (3, ...) m from ``ref`` (3,) m.
+def tidal_tensor(ref, mu):
+    """Gravity-gradient tensor ``G`` (3, 3) 1/s^2 at ``ref``: ``-(mu/r^3) (I - 3 rhat rhat^T)``.
 
-    Written as ``-mu [x / rho^3 + ref (1/rho^3 - 1/r^3)]`` with
-    ``r^3 - rho^3 = (r - rho)(r^2 + r rho + rho^2)`` and
-    ``r - rho = -(2 ref.x + x.x) / (r + rho)``: no cancellation at 1 au.
+    The whole sail's solar gravity relative to the reference is its linear
+    tidal field, ``g(ref + x) - g(ref) = G x + O(mu |x|^2 / r^4)``: the
+    neglected term is below 3e-17 m/s^2 within 10 km of the reference at
+    1 au. In a linear field every material point of the hub and the
+    tethers accelerates at ``G x``; the position field is linear in the
+    coordinates, so the consistent load is ``M (G q)`` for the reduced mass
+    matrix ``M`` and each coordinate's free acceleration is just ``G q``:
+    the hub's CM gravity, its gravity-gradient torque (13) and the
+    tethers' and remote units' gravity in one product (docs/model.md section 5).
     """
-    r = jnp.sqrt(ref @ ref)
-    refc = _col(ref, x)
-    y = refc + x
-    rho = jnp.sqrt(_dot(y, y))
-    r_minus_rho = -(2.0 * _dot(refc, x) + _dot(x, x)) / (r + rho)
-    inv_diff = r_minus_rho * (r**2 + r * rho + rho**2) / (rho**3 * r**3)
-    return -mu * (x / rho**3 + refc * inv_diff)
+    r2 = ref @ ref
+    rhat = ref / jnp.sqrt(r2)
+    return -mu / (r2 * jnp.sqrt(r2)) * (jnp.eye(3) - 3.0 * jnp.outer(rhat, rhat))
 
 
 def relative_potential(ref, x, mu):
@@ -86,24 +89,23 @@ def thrust_per_length(tangent, wind, density, temperature_ev, voltage, wire_radi
 
     ``tangent`` (3, ...) unit wire direction, ``wind`` (3, ...) solar-wind velocity
     m/s, ``voltage`` V, ``wire_radius`` m, ``k`` the thrust coefficient. Uses
-    ``|v| v / sqrt(expm1(a v^2)) = sqrt(v^2 / expm1(a v^2)) v``, finite and
-    smooth as ``v_perp -> 0`` and zero at zero voltage.
+    ``|v| v / sqrt(expm1(a v^2)) = sqrt(x / expm1(x)) v / sqrt(a)`` with
+    ``x = a v^2`` (:func:`_root_x_over_expm1`): one transcendental per wire,
+    finite and smooth as ``v_perp -> 0``, and zero at zero voltage.
     """
     v_perp = wind - _dot(wind, tangent) * tangent
     v2 = _dot(v_perp, v_perp)
     r0 = debye_diameter(density, temperature_ev)
     safe_v = jnp.where(voltage > 0, voltage, 1e4)  # any benign value: masked below
     a = PROTON_MASS * jnp.log(r0 / wire_radius) / (ELEMENTARY_CHARGE * safe_v)
-    x = a * v2
-    # sqrt(v^2 / expm1(x)) in three gradient-safe pieces: a series near 0,
-    # the plain form, and |v| exp(-x/2) where expm1 would overflow (low voltage)
-    mid = (x > 1e-12) & (x <= 30.0)
-    safe_x = jnp.where(mid, x, 1.0)
-    safe_v2 = jnp.where(x > 30.0, v2, 1.0)
-    root = jnp.where(
-        x > 30.0,
-        jnp.sqrt(safe_v2) * jnp.exp(-0.5 * jnp.where(x > 30.0, x, 0.0)),
-        jnp.sqrt(jnp.where(mid, v2 / jnp.expm1(safe_x), jnp.where(x <= 1e-12, 1.0 / a - 0.5 * v2, 1.0))),
-    )
-    f = k * PROTON_MASS * density * r0 * root * v_perp
+    f = k * PROTON_MASS * density * r0 / jnp.sqrt(a) * _root_x_over_expm1(a * v2) * v_perp
     return jnp.where(voltage > 0, f, 0.0 * f)
+
+
+def _root_x_over_expm1(x):
+    """``sqrt(x / expm1(x))`` for ``x >= 0``, gradient-safe: its series ``sqrt(1 - x/2)`` below 1e-12, and 0
+    above 300, where it is below 1e-63 (a wire at a few volts)."""
+    small, mid = x <= 1e-12, (x > 1e-12) & (x < 300.0)
+    safe = jnp.where(mid, x, 1.0)
+    series = jnp.sqrt(1.0 - 0.5 * jnp.where(small, x, 0.0))
+    return jnp.where(mid, jnp.sqrt(safe / jnp.expm1(safe)), jnp.where(small, series, 0.0))

@@ -11,7 +11,6 @@ matrix (7) exact; the constraints use the same ``d``.
 import jax.numpy as jnp
 
 from . import precision  # noqa: F401  (float64 on)
-from .smallops import small_matmul
 
 
 def natural_coefficients(x, y, z, d):
@@ -89,6 +88,21 @@ def constraint_schur(jac, minv_hub):
     return jnp.sum(jac[:, None] * mj[None], axis=(2, 3))
 
 
+def schur_solve(schur, rhs):
+    """``schur^-1 rhs`` (6,) for the Schur complement (6, 6) of :func:`constraint_schur`.
+
+    Gauss-Jordan elimination without pivoting, which is stable for a
+    symmetric positive definite matrix: six broadcast row operations, which
+    XLA:CPU runs in a fraction of the time of LAPACK's LU and its two
+    triangular solves (~1.5 us of a ~18 us right-hand side, docs/performance.md).
+    """
+    aug = jnp.concatenate([schur, rhs[:, None]], axis=1)
+    for k in range(schur.shape[0]):
+        row = aug[k] / aug[k, k]
+        aug = (aug - aug[:, k : k + 1] * row[None, :]).at[k].set(row)
+    return aug[:, -1]
+
+
 def constraint_rate(p, pd):
     """``Phi_q p'`` (6,): the velocity-level constraint residual."""
     return jacobian_action(constraint_jacobian(p), pd)
@@ -122,17 +136,6 @@ def torque_force(tau, p):
     tau_perp = tau - tau_par
     z = jnp.zeros(3)
     return jnp.stack([z, z, jnp.cross(tau_perp, u), jnp.cross(tau_par, v)], axis=1)
-
-
-def gravity_gradient_torque(r_sun, a, inertia_b, mu):
-    """Gravity-gradient torque (13) (3,) N m about the hub CM.
-
-    ``3 mu / |R|^5  R x (J R)`` with ``R`` (3,) the Sun->CM vector (m),
-    ``a`` the body->inertial rotation and ``inertia_b`` the body inertia.
-    """
-    j = small_matmul(small_matmul(a, inertia_b), a.T)
-    r2 = r_sun @ r_sun
-    return 3.0 * mu / (r2 * r2 * jnp.sqrt(r2)) * jnp.cross(r_sun, jnp.sum(j * r_sun, axis=1))
 
 
 def gravity_gradient_potential(r_sun, a, inertia_b, mu):

@@ -172,6 +172,30 @@ the compiled solve (which would keep it out of the compilation cache). Each call
 step-size controller at ``solver.dt0``, a few steps in a thousand."""
 
 
+SAVE_WINDOW = 256
+"""A single run's segment is handed at most this many of the saved times (:func:`save_window`), so
+its solve's save buffer, and its compiled shape, do not grow with the run's length: diffrax saves
+every time it is given, and handed the whole run's, clipped into the segment, a segment in the
+middle of a 15 h run evaluated ~450 observables at its start that the host then discarded (+34 %
+per step)."""
+
+
+def save_window(ts: np.ndarray, t_now: float, t1: float, first: bool, size: int):
+    """The saved times a segment from ``t_now`` towards ``t1`` (s) is handed: ``(window, count, t_stop)``.
+
+    ``window`` (size,): the first ``size`` of ``ts`` after ``t_now`` (from
+    ``t_now`` on if ``first``) up to ``t1``, padded with ``t_stop``; ``count``
+    of them are real; the segment ends at ``t_stop``: ``t1``, or the last
+    time of a full window with more saves before ``t1``.
+    """
+    tol = 1e-12
+    after = ts >= t_now - tol if first else ts > t_now * (1 + tol) + tol
+    ahead = ts[after & (ts <= t1 * (1 + tol) + tol)]
+    t_stop = float(ahead[size - 1]) if len(ahead) > size else t1
+    real = ahead[:size]
+    return np.concatenate([real, np.full(size - len(real), t_stop)]), len(real), t_stop
+
+
 def jump_times(structure, params):
     """Sorted times (s) where the control law switches (the step controller lands on them), or None.
 

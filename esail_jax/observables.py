@@ -10,7 +10,7 @@ import jax.numpy as jnp
 
 from . import environment, hub, tether
 from .constants import MU_SUN
-from .dynamics import _unit, evaluate, main_stiffness, tidal_tensor
+from .dynamics import _unit, evaluate, main_stiffness
 from .system import _chain_mass_action, chain_node_masses
 
 
@@ -46,7 +46,7 @@ def energy(ev, state, system):
             tether.strain_energy(ev.aux[:, :, :-1], ev.aux[:, :, 1:], system.l0_aux, system.ea_aux, sw)
         )
     ref = ev.ref_pos
-    tidal = tidal_tensor(ref, MU_SUN)
+    tidal = environment.tidal_tensor(ref, MU_SUN)
     grav = _chain_potential(ev.main, system.l0_main, p.main_linear_density, tidal)
     grav = grav + jnp.sum(system.ru_mass * _relative_potential_many(ref, ev.main[:, :, -1]))
     if s.aux:

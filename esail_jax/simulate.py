@@ -29,7 +29,8 @@ from .compilation import CompileClock
 from .deployment import deployment_segments, first_system, solve_deploying
 from .dynamics import State
 from .failures import FailureMonitor, settle
-from .integrate import SEGMENT_STEPS, STATUS, Solution, chunk_ends, integrate_system, status_code
+from .integrate import (SAVE_WINDOW, SEGMENT_STEPS, STATUS, Solution, chunk_ends, integrate_system, save_window,
+                        status_code)
 from .model import Model, model_from_config
 from .progress import StepBar
 from .system import assemble
@@ -86,8 +87,10 @@ class _Run:
         self.cfg, self.y0 = cfg, y0
         self.max_steps = model.options.max_steps
         steps = min(SEGMENT_STEPS, self.max_steps)
-        self.model = dataclasses.replace(model, options=dataclasses.replace(model.options, max_steps=steps))
         self.ts = np.asarray(model.ts)
+        self.window = min(len(self.ts), SAVE_WINDOW)
+        model = eqx.tree_at(lambda m: m.ts, model, jnp.asarray(self.ts[: self.window]))
+        self.model = dataclasses.replace(model, options=dataclasses.replace(model.options, max_steps=steps))
         self.duration = float(model.controls.duration)
         self.pieces, self.t_now, self.stats, self.wall0 = [], 0.0, np.zeros(3, np.int64), 0.0
         self.status, self.message = "ok", "the run completed"
@@ -116,8 +119,10 @@ class _Run:
     def advance(self, t1):
         """Integrate from ``t_now`` towards ``t1`` (s) for at most a segment's steps (one call of the
         compiled :func:`solve`) and check what it saved."""
-        chunk = eqx.tree_at(lambda m: (m.controls.start, m.controls.duration), self.model,
-                            (jnp.asarray(self.t_now, jnp.float64), jnp.asarray(t1, jnp.float64)))
+        window, count, t_stop = save_window(self.ts, self.t_now, t1, not self.pieces, self.window)
+        chunk = eqx.tree_at(lambda m: (m.controls.start, m.controls.duration, m.ts), self.model,
+                            (jnp.asarray(self.t_now, jnp.float64), jnp.asarray(t_stop, jnp.float64),
+                             jnp.asarray(window)))
         with self.clock.timing():
             if self.y0 is None:
                 self.y0 = start(self.model)
@@ -130,10 +135,10 @@ class _Run:
         self.segments += 1
         obs = jax.tree.map(np.asarray, sol.observables)
         self.stats += [int(sol.stats[k]) for k in _STEP_COUNTS]
-        t_end, ts = float(sol.t_end), self.ts
-        lo = ts > self.t_now * (1 + 1e-12) + 1e-12 if self.pieces else ts >= self.t_now - 1e-12
-        keep = lo & (ts <= t_end * (1 + 1e-12) + 1e-12)
-        times, piece = ts[keep], {k: v[keep] for k, v in obs.items()}
+        t_end = float(sol.t_end)
+        keep = np.arange(self.window) < count
+        keep &= window <= t_end * (1 + 1e-12) + 1e-12
+        times, piece = window[keep], {k: v[keep] for k, v in obs.items()}
         status = STATUS[int(status_code(sol.result))]
         if status == "max_steps" and self.stats[0] < self.max_steps:
             status = "ok"  # the segment's steps are done; the next call goes on from t_end

@@ -66,6 +66,24 @@ def test_chunked_run_matches_a_single_solve(uninterrupted):
     assert diff < 1e-6 * scale + 1e-6
 
 
+def test_save_windows_keep_every_saved_time_once(uninterrupted, monkeypatch):
+    """A run with more saved times than a segment is handed (``integrate.SAVE_WINDOW``) saves each once.
+
+    81 times at 0.5 s in one chunk with a window of 41 (the compiled shape of
+    this module's runs): the first segment ends at the 41st time (20 s), the
+    second gets the other 40 and a pad, which is dropped. The step-size
+    controller restarts at 20 s only, so the integer times agree with the
+    chunked run to the tolerance, as in the test above.
+    """
+    monkeypatch.setattr("esail_jax.simulate.SAVE_WINDOW", N_SAVES)
+    fine = es.simulate(_config(**{"output.save_interval": 0.5, "output.checkpoint_interval": None}))
+    assert fine.attrs["status"] == "ok"
+    np.testing.assert_array_equal(fine.time.values, 0.5 * np.arange(81))
+    coarse = fine.sun_distance_increment.values[::2]
+    scale = np.abs(coarse).max()
+    assert np.abs(coarse - uninterrupted.sun_distance_increment.values).max() < 1e-6 * scale + 1e-6
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_signal_stops_a_run_within_seconds(sig, tmp_path):

@@ -48,10 +48,12 @@ def test_hub_without_tethers_follows_kepler_orbit_to_a_millimetre():
     """The reference-relative gravity keeps metre-level precision at 1 au.
 
     A point mass on a circular orbit 1 km outside the reference, integrated
-    in the relative form for 15 h, must match the exact circular Kepler
-    solution to 1 mm (docs/model.md section 5). Absolute heliocentric float64
-    positions have a spacing of 3e-5 m, so 1 mm leaves room for round-off of
-    ~10^4 steps, but not for the cancellation a naive difference would give.
+    in the model's relative form (the tidal field ``G x`` of the reference
+    point) for 15 h, must match the exact circular Kepler solution to 1 mm
+    (docs/model.md section 5). Absolute heliocentric float64 positions have a
+    spacing of 3e-5 m, so 1 mm leaves room for round-off of ~10^4 steps, but
+    not for the cancellation a naive difference would give; the tidal
+    field's neglected term (~1e-18 m/s^2 at 1 km) moves the point ~1e-8 m.
     """
     r0, dr = AU, 1000.0
     w0, w1 = math.sqrt(MU_SUN / r0**3), math.sqrt(MU_SUN / (r0 + dr) ** 3)
@@ -60,7 +62,7 @@ def test_hub_without_tethers_follows_kepler_orbit_to_a_millimetre():
     def field(t, y, args):
         x, v = y
         ref, _ = environment.reference_orbit(t, r0, MU_SUN, 1.0)
-        return v, environment.relative_gravity(ref, x, MU_SUN)
+        return v, environment.tidal_tensor(ref, MU_SUN) @ x
 
     y0 = (jnp.array([dr, 0.0, 0.0]), jnp.array([0.0, v1 - v0, 0.0]))
     t1 = 15 * 3600.0

@@ -283,6 +283,22 @@ def test_hub_jacobian_products_equal_the_dense_ones():
                                rtol=0, atol=1e-13)
 
 
+@pytest.mark.parametrize("d_over_h", [1.0, 0.1, 10.0])
+@pytest.mark.parametrize("seed", [0, 1])
+def test_schur_solve_matches_lapack(d_over_h, seed):
+    """The multipliers' 6 x 6 solve (Gauss-Jordan without pivoting) against LAPACK's, on hubs of
+    random size and mass, the axis-point distance from 0.1 to 10 hub heights (the Schur
+    complement's condition 3 to 7e5; measured errors <= 2e-16 relative): within 10 cond(S) eps."""
+    rng = np.random.default_rng(360 + seed)
+    q, _, _, _, _, m, r, height, d = _rigid_hub(rng, d_over_h)
+    schur = hub.constraint_schur(hub.constraint_jacobian(jnp.asarray(q)),
+                                 jnp.asarray(np.linalg.inv(np.asarray(hub.mass_matrix(m, r, height, d)))))
+    rhs = rng.normal(size=6)
+    got = np.asarray(hub.schur_solve(schur, jnp.asarray(rhs)))
+    ref = np.linalg.solve(np.asarray(schur), rhs)
+    assert np.linalg.norm(got - ref) < 10 * np.linalg.cond(np.asarray(schur)) * EPS * np.linalg.norm(ref)
+
+
 @pytest.mark.parametrize("seed", [0, 1])
 def test_hub_constraint_curvature_is_second_directional_derivative(seed):
     rng = np.random.default_rng(400 + seed)
@@ -350,27 +366,45 @@ def test_cylinder_quadrature_sanity():
     assert abs(dm.sum() - m) < 1e-13 * m
 
 
+def _closed_form_torque(big_r, a, jb, mu):
+    """The gravity-gradient torque (13), ``3 mu / R^3  Rhat x (J Rhat)``, with ``J = A jb A^T``."""
+    rh = unit(big_r)
+    return 3 * mu / np.linalg.norm(big_r) ** 3 * np.cross(rh, a @ np.asarray(jb) @ a.T @ rh)
+
+
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_gravity_gradient_torque_matches_point_mass_sum(seed):
+def test_tidal_load_gives_the_hub_its_gravity_gradient_torque(seed):
+    """The hub's share of the tidal load ``M (G q)`` (docs/model.md section 5), solved with
+    the hub constraints, turns the hub as the point-mass sum of a uniform cylinder's gravity does.
+    """
     rng = np.random.default_rng(700 + seed)
-    m, r, height, mu = 1000.0, 1.0, 1.0, 1.0
-    a = random_orthogonal(rng)
+    q, _, a, _, _, m, r, height, d = _rigid_hub(rng)
+    q[:, :2] -= q[:, :1]  # the CM at the reference point, where G is taken
+    mu = 1.0
     big_r = 1e4 * unit(rng.normal(size=3))
+    g = np.asarray(environment.tidal_tensor(jnp.asarray(big_r), mu))
+    mass = np.asarray(hub.mass_matrix(m, r, height, d))
+    f = ((g @ q) @ mass).T.reshape(12)  # index 3 a + i, as the Jacobian's columns
+    jac = np.asarray(hub.constraint_jacobian(jnp.asarray(q))).reshape(6, 12)
+    kkt = np.block([[np.kron(mass, np.eye(3)), jac.T], [jac, np.zeros((6, 6))]])
+    qdd = np.linalg.solve(kkt, np.concatenate([f, np.zeros(6)]))[:12].reshape(4, 3).T  # at rest: no curvature
+    jb = hub.inertia_body(m, r, height)
+    torque = a @ np.asarray(jb) @ a.T @ np.asarray(hub.angular_acceleration(jnp.asarray(q), jnp.asarray(qdd), d))
     pts, dm = _cylinder_quadrature(m, r, height)
     rho = pts @ a.T  # inertial offsets from the CM
     y = big_r[None, :] + rho
-    g = -mu * y / np.linalg.norm(y, axis=1)[:, None] ** 3
-    torque_ref = np.sum(dm[:, None] * np.cross(rho, g), axis=0)
-    got = np.asarray(hub.gravity_gradient_torque(jnp.asarray(big_r), jnp.asarray(a), hub.inertia_body(m, r, height), mu))
-    # the quadrupole formula's truncation error is O((r/|R|)^2) = 1e-8 relative
-    # (octupole vanishes by the cylinder's central symmetry); the naive
+    g_pts = -mu * y / np.linalg.norm(y, axis=1)[:, None] ** 3
+    torque_ref = np.sum(dm[:, None] * np.cross(rho, g_pts), axis=0)
+    # the quadrupole (tidal) field's truncation is O((r/|R|)^2) = 1e-8 relative
+    # (the octupole vanishes by the cylinder's central symmetry); the naive
     # point-mass sum cancels its monopole part, ~|R|/r eps_64 = 2e-12: tol 1e-6
-    assert np.linalg.norm(got - torque_ref) < 1e-6 * np.linalg.norm(torque_ref)
-    # closed form 3 mu / R^3 Rhat x (J Rhat)
-    jin = a @ np.diag([m * r**2 / 2, m * (3 * r**2 + height**2) / 12, m * (3 * r**2 + height**2) / 12]) @ a.T
-    rh = unit(big_r)
-    closed = 3 * mu / np.linalg.norm(big_r) ** 3 * np.cross(rh, jin @ rh)
-    assert np.linalg.norm(got - closed) < 1e-12 * np.linalg.norm(closed)
+    assert np.linalg.norm(torque - torque_ref) < 1e-6 * np.linalg.norm(torque_ref)
+    # against the closed form: an 18 x 18 KKT solve of condition ~1e4, round-off: 1e-10
+    closed = _closed_form_torque(big_r, a, jb, mu)
+    assert np.linalg.norm(torque - closed) < 1e-10 * np.linalg.norm(closed)
+    # the CM, at the reference point, does not accelerate (G 0 = 0); the scale is the
+    # torque's point acceleration |tau| / (m r), round-off 1e-10 of it
+    assert np.linalg.norm(qdd[:, 0]) < 1e-10 * np.linalg.norm(closed) / (m * r)
 
 
 @pytest.mark.parametrize("seed", [0, 1])
@@ -407,7 +441,7 @@ def test_gravity_gradient_potential_generates_torque():
         return hub.gravity_gradient_potential(big_r, (jnp.eye(3) + w) @ a, jb, mu)
 
     tau_from_pot = -np.asarray(jax.grad(pot)(jnp.zeros(3)))
-    tau = np.asarray(hub.gravity_gradient_torque(big_r, a, jb, mu))
+    tau = _closed_form_torque(np.asarray(big_r), np.asarray(a), jb, mu)
     # both are O(1) float64 expressions of the same quantities: 1e-10 relative
     assert np.linalg.norm(tau_from_pot - tau) < 1e-10 * np.linalg.norm(tau)
 
@@ -608,36 +642,30 @@ def _decimal_relative_gravity(ref, x, mu):
 
 @pytest.mark.parametrize("scale", [1.0, 1e3, 1e5, 1e7])
 @pytest.mark.parametrize("seed", [0, 1])
-def test_relative_gravity_matches_exact_decimal(scale, seed):
+def test_tidal_field_matches_exact_gravity_difference(scale, seed):
+    """``G x`` (what the model applies) against ``g(ref + x) - g(ref)`` in 60 digits, and the exact potential."""
     rng = np.random.default_rng(1000 + seed)
     ref = AU * unit(rng.normal(size=3))
     x = scale * unit(rng.normal(size=3))
-    g = np.asarray(environment.relative_gravity(jnp.asarray(ref), jnp.asarray(x), MU_SUN))
+    g = np.asarray(environment.tidal_tensor(jnp.asarray(ref), MU_SUN)) @ x
     g_ref, phi_ref = _decimal_relative_gravity(ref, x, MU_SUN)
-    # cancellation-free float64 formula: ~10 ops, each 1e-16, and a partial
-    # cancellation between the x and ref terms (tidal 3(Rhat.x)Rhat - x): 1e-12
-    assert np.linalg.norm(g - g_ref) < 1e-12 * np.linalg.norm(g_ref)
+    # the neglected second-order term is at most 3 mu |x|^2 / R^4 (x along R; 3e-17 m/s^2
+    # at 10 km), and the product itself is round-off, 1e-14 of |g|
+    bound = 3 * MU_SUN * scale**2 / AU**4 * (1 + 3 * scale / AU) + 1e-14 * np.linalg.norm(g_ref)
+    assert np.linalg.norm(g - g_ref) < bound
+    # and the bound is not loose by more than 10x at the larger scales (the term is there)
+    if scale >= 1e5:
+        assert np.linalg.norm(g - g_ref) > 0.1 * MU_SUN * scale**2 / AU**4
     phi = float(environment.relative_potential(jnp.asarray(ref), jnp.asarray(x), MU_SUN))
+    # cancellation-free float64 formula, ~10 ops: 1e-12
     assert abs(phi - phi_ref) < 1e-12 * abs(phi_ref)
 
 
-def test_relative_gravity_tidal_limit():
-    rng = np.random.default_rng(1100)
-    for _ in range(3):
-        ref = AU * unit(rng.normal(size=3))
-        x = unit(rng.normal(size=3))  # |x| = 1 m
-        g = np.asarray(environment.relative_gravity(jnp.asarray(ref), jnp.asarray(x), MU_SUN))
-        rh = unit(ref)
-        tidal = MU_SUN / AU**3 * (3 * (rh @ x) * rh - x)
-        # next term of the expansion is O(|x| / R) ~ 7e-12 relative: tolerance 1e-9
-        assert np.linalg.norm(g - tidal) < 1e-9 * np.linalg.norm(tidal)
-
-
 def test_relative_potential_gradient_is_minus_full_gravity():
-    """grad_x [phi(ref + x) - phi(ref)] = -g(ref + x) = -(relative_gravity + g(ref)).
+    """grad_x [phi(ref + x) - phi(ref)] = -g(ref + x).
 
     Note: the gradient of the *relative* potential is minus the *full* gravity
-    at ref + x, not minus ``relative_gravity`` (which lacks the constant g(ref)).
+    at ref + x, not minus the gravity relative to the reference (which lacks the constant g(ref)).
     """
     rng = np.random.default_rng(1200)
     for x_scale in (1.0, 1e4):
@@ -649,21 +677,6 @@ def test_relative_potential_gradient_is_minus_full_gravity():
         # no cancellation in the full gravity, O(10) float64 ops: 1e-12
         assert np.linalg.norm(grad + full) < 1e-12 * np.linalg.norm(full)
     assert float(environment.relative_potential(jnp.asarray(ref), jnp.zeros(3), MU_SUN)) == 0.0
-
-
-@pytest.mark.parametrize("ref_norm,x_scale", [(1e7, 1e3), (1e7, 1.0), (1e9, 1e5)])
-def test_relative_potential_consistent_with_relative_gravity(ref_norm, x_scale):
-    """grad phi_rel(x) - grad phi_rel(0) = -relative_gravity(ref, x)."""
-    rng = np.random.default_rng(1250)
-    ref = jnp.asarray(ref_norm * unit(rng.normal(size=3)))
-    x = jnp.asarray(x_scale * unit(rng.normal(size=3)))
-    grad = jax.grad(lambda y: environment.relative_potential(ref, y, MU_SUN))
-    diff = np.asarray(grad(x) - grad(jnp.zeros(3)))
-    g = np.asarray(environment.relative_gravity(ref, x, MU_SUN))
-    # the difference of two full-gravity gradients cancels by R/|x| (<= 1e7):
-    # round-off ~ 1e-16 R/|x| relative; tolerance 100 eps R/|x|, floored at 1e-10
-    tol = max(1e-10, 100 * EPS * ref_norm / x_scale)
-    assert np.linalg.norm(diff + g) < tol * np.linalg.norm(g)
 
 
 # --------------------------------------------------------------------------
@@ -791,14 +804,12 @@ def test_kernels_broadcast_over_tethers_and_elements():
                 np.testing.assert_allclose(float(ten[i, j]), float(tij), rtol=1e-14, atol=1e-300)
     ref = jnp.asarray(AU * unit(rng.normal(size=3)))
     x = jnp.asarray(1e3 * rng.normal(size=(3, t, e)))
-    g = environment.relative_gravity(ref, x, MU_SUN)
     phi = environment.relative_potential(ref, x, MU_SUN)
     wind = jnp.asarray(4e5 * unit(rng.normal(size=3)))
     tang = jnp.asarray(dirs / np.linalg.norm(dirs, axis=0))
     f = environment.thrust_per_length(tang, wind[:, None, None], 7.3e6, 12.0, 20e3, 3.69e-5, 11.74)
     for i in range(t):
         for j in range(e):
-            np.testing.assert_allclose(np.asarray(g[:, i, j]), np.asarray(environment.relative_gravity(ref, x[:, i, j], MU_SUN)), rtol=1e-14)
             np.testing.assert_allclose(float(phi[i, j]), float(environment.relative_potential(ref, x[:, i, j], MU_SUN)), rtol=1e-14)
             np.testing.assert_allclose(np.asarray(f[:, i, j]), np.asarray(_thrust(tang[:, i, j], wind)), rtol=1e-14, atol=1e-300)
 
