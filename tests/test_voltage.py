@@ -119,12 +119,16 @@ def test_a_constant_voltage_law_reproduces_the_default():
     # the default (voltage_control.mode = 'constant') is the paper's code path, unchanged;
     # a callable returning main_tether.voltage for every tether takes the per-tether path:
     # the same numbers but fused differently, so equal to round-off: 1e-15 of the thrust per
-    # step, which the stiff axial modes grow to ~3e-9 of a tension (EA x strain ~1e-5) by 120 s
+    # step, which the stiff axial modes grow to ~3e-9 of a tension (EA x strain ~1e-5) by 120 s;
+    # components near zero (the hub's transverse rate, ~1e-8 rad/s) get the same round-off
+    # in absolute terms (measured 3.3e-15 rad/s, 8e-13 of the spin rate): atol 1e-10 of each
+    # series' largest value
     cfg = sail(**{"output.duration": 120.0, "output.save_interval": 30.0})
     a = es.simulate(cfg)
     b = es.simulate(cfg, voltage_law=lambda inputs: jnp.full(4, inputs.params.voltage))
     for name in ("spin_rate", "hub_omega_b", "tension_main", "coning_angle", "sail_angle", "r_cm_b"):
-        np.testing.assert_allclose(a[name].values, b[name].values, rtol=1e-7, atol=1e-15, err_msg=name)
+        scale = np.abs(a[name].values).max()
+        np.testing.assert_allclose(a[name].values, b[name].values, rtol=1e-7, atol=1e-10 * scale, err_msg=name)
     np.testing.assert_array_equal(b.voltage.values, V0)
     assert a.attrs["num_steps"] == b.attrs["num_steps"]
 
