@@ -13,7 +13,7 @@ import jax.numpy as jnp
 from . import environment, hub, solar_wind, tether, voltage
 from .constants import MU_SUN
 from .smallops import small_matmul
-from .system import _chain_mass_action, chain_forces, mass_solve, nodes, scatter
+from .system import _chain_mass_action, chain_forces, finish_solve, hub_block, hub_rows, nodes, scatter, split_solve
 
 
 class State(eqx.Module):
@@ -230,18 +230,19 @@ def evaluate(t, state, system):
 
     with jax.named_scope("constraint_solve"):
         force = scatter(f_hub, f_main, f_aux, s, system.anchor_coeffs, deployed)
-        a0 = mass_solve(system, force) + small_matmul(tidal, q)  # gravity: M^-1 (M G q) = G q
+        part, a0_hub = split_solve(system, force)
+        a0_hub = a0_hub + small_matmul(tidal, ph)  # gravity: M^-1 (M G q) = G q
         jac = hub.constraint_jacobian(ph)
-        schur = hub.constraint_schur(jac, system.mass_inv_hub[:, :4])
+        schur = hub.constraint_schur(jac, hub_block(system))
         beta = p.constraint_stabilization
         rhs = (
-            hub.jacobian_action(jac, a0[:, :4])
+            hub.jacobian_action(jac, a0_hub)
             + hub.constraint_curvature(phd)
             + 2.0 * beta * hub.jacobian_action(jac, phd)
             + beta**2 * hub.constraints(ph, system.d)
         )
         lam = hub.schur_solve(schur, rhs)
-        accel = a0 - small_matmul(hub.jacobian_transpose_action(jac, lam), system.mass_inv_hub)
+        accel = finish_solve(system, part, hub.jacobian_transpose_action(jac, lam)) + small_matmul(tidal, q)
         if s.deployment:  # reeled nodes stay put (their coordinates are unused)
             m, ne = s.count, s.main_elements
             keep = jnp.tile(system.node_active[1:], m)
@@ -295,12 +296,12 @@ def project(state, system, t=0.0):
     """
     system = system.at(t)
     q, qd = state.q, state.qd
-    minv_hh = system.mass_inv_hub[:, :4]
+    minv_hh, rows = hub_block(system), hub_rows(system)
 
     def correction(p, residual):
         jac = hub.constraint_jacobian(p)
         lam = hub.schur_solve(hub.constraint_schur(jac, minv_hh), residual)
-        return small_matmul(hub.jacobian_transpose_action(jac, lam), system.mass_inv_hub)
+        return small_matmul(hub.jacobian_transpose_action(jac, lam), rows)
 
     q = q - correction(q[:, :4], hub.constraints(q[:, :4], system.d))
     qd = qd - correction(q[:, :4], hub.constraint_rate(q[:, :4], qd[:, :4]))

@@ -166,7 +166,7 @@ def chunk_ends(start: float, duration: float, interval: float | None) -> list[fl
 
 SEGMENT_STEPS = 1000
 """A single run's solve takes at most this many steps per call (:func:`esail_jax.simulate.simulate`
-calls it again from where it stopped): between two calls, about a second apart on the paper's
+calls it again from where it stopped): between two calls, about 0.1 s apart on the paper's
 sail, the host draws the progress bar and acts on a stop request, with no callback from inside
 the compiled solve (which would keep it out of the compilation cache). Each call restarts the
 step-size controller at ``solver.dt0``, a few steps in a thousand."""
@@ -218,7 +218,8 @@ def project_step(t0, t1, y0, y1, y_error, args, solver_state):
 
 WATCH_EVERY = 128
 """An interruptible solve calls the host once per this many accepted steps (a host callback costs
-~0.2 ms on XLA:CPU, a step of the paper's sail ~1 ms: under 0.2 % of the run)."""
+~0.2 ms on XLA:CPU, an RK4 step of the paper's sail ~0.09 ms, a Dopri8 step ~0.3 ms: 0.5-2 % of
+the run)."""
 
 
 def _ask_host(accepted):

@@ -141,7 +141,6 @@ class System(eqx.Module):
     l0_aux: jax.Array  # (m_aux, Na)
     mass: jax.Array  # (n, n) the reduced mass matrix (kg); deployment: at t_ref
     mass_inv: jax.Array  # (n, n) inverse of the reduced mass matrix (1/kg); deployment: basis V
-    mass_inv_hub: jax.Array  # (4, n) its rows for the hub points
     first_moments: jax.Array  # (n,) integral of each coordinate's shape function (kg)
     inertia_b: jax.Array  # (3, 3) hub inertia in body axes
     ru_mass: jax.Array  # (m,) remote-unit masses (kg), with any stowed aux tether
@@ -192,9 +191,8 @@ class System(eqx.Module):
         if not self.structure.deployment:
             return self
         tau = t - self.t_ref
-        scale = 1.0 / (1.0 + tau * self.mass_rates)
         snap = eqx.tree_at(
-            lambda x: (x.tau, x.l0_main, x.l0_aux, x.ru_mass, x.reel_mass, x.mass_inv_hub),
+            lambda x: (x.tau, x.l0_main, x.l0_aux, x.ru_mass, x.reel_mass),
             self,
             (
                 tau,
@@ -202,7 +200,6 @@ class System(eqx.Module):
                 self.l0_aux + tau * self.l0_aux_rate,
                 self.ru_mass + tau * self.ru_mass_rate,
                 self.reel_mass + tau * self.reel_mass_rate,
-                (self.mass_inv[:4] * scale) @ self.mass_inv.T,
             ),
         )
         return eqx.tree_at(lambda x: x.first_moments, snap, _first_moments(snap.mass_parts()))
@@ -369,9 +366,52 @@ def mass_solve(system, f):
     XLA:CPU (12 x 10: 14 us against 4.6 us for the dense product) and only
     1.8x faster at 12 x 40, so the dense product is kept.
     """
+    return finish_solve(system, split_solve(system, f)[0])
+
+
+def _eigen_scale(system):
+    """``1 / (1 + tau lambda)`` (n,): the diagonal of a deploying sail's ``M(t)^-1`` in the basis ``V``."""
+    return 1.0 / (1.0 + system.tau * system.mass_rates)
+
+
+def split_solve(system, f):
+    """``M^-1 f`` in two parts, for a force on the hub found from the hub's part: ``(part, hub)``.
+
+    ``hub`` (k, 4) are the hub columns of ``M^-1 f``; :func:`finish_solve` of
+    ``part`` gives ``M^-1 (f - [g, 0])`` for a hub force ``g`` (k, 4). A
+    deploying sail's ``M(t)^-1 = V diag(1 / (1 + tau lambda)) V^T`` is two
+    products with the hub force entering between them, so its hub rows
+    never need a product of their own.
+    """
     if system.structure.deployment:
-        return ((f @ system.mass_inv) / (1.0 + system.tau * system.mass_rates)) @ system.mass_inv.T
-    return f @ system.mass_inv
+        part = (f @ system.mass_inv) * _eigen_scale(system)
+        return part, part @ system.mass_inv[:4].T
+    part = f @ system.mass_inv
+    return part, part[:, :4]
+
+
+def finish_solve(system, part, g=None):
+    """``M^-1 (f - [g, 0])`` (k, n) from the ``part`` of :func:`split_solve`; ``g`` (k, 4) a hub force, or none."""
+    deploying = system.structure.deployment
+    if g is not None:
+        rows = system.mass_inv[:4] * _eigen_scale(system) if deploying else system.mass_inv[:4]
+        part = part - small_matmul(g, rows)
+    return part @ system.mass_inv.T if deploying else part
+
+
+def hub_block(system):
+    """The hub block (4, 4) 1/kg of ``M^-1`` (at ``system.tau`` for a deploying sail)."""
+    rows = system.mass_inv[:4]
+    if system.structure.deployment:
+        return (rows * _eigen_scale(system)) @ rows.T
+    return rows[:, :4]
+
+
+def hub_rows(system):
+    """The hub rows (4, n) 1/kg of ``M^-1`` (at ``system.tau`` for a deploying sail: one product)."""
+    if system.structure.deployment:
+        return (system.mass_inv[:4] * _eigen_scale(system)) @ system.mass_inv.T
+    return system.mass_inv[:4]
 
 
 class Segment(eqx.Module):
@@ -467,11 +507,9 @@ def assemble(structure, params, segment=None):
         reduced = jax.scipy.linalg.solve_triangular(chol, half.T, lower=True)
         mass_rates, vecs = jnp.linalg.eigh(0.5 * (reduced + reduced.T))
         mass_inv = jax.scipy.linalg.solve_triangular(chol.T, vecs, lower=False)  # the basis V
-        mass_inv_hub = mass_inv[:4] @ mass_inv.T
     else:
         mass_inv = jax.scipy.linalg.cho_solve(jax.scipy.linalg.cho_factor(mass), eye)
         mass_inv = 0.5 * (mass_inv + mass_inv.T)
-        mass_inv_hub = mass_inv[:4]
         mass_rates = jnp.zeros(n)
     return System(
         structure=s,
@@ -482,7 +520,6 @@ def assemble(structure, params, segment=None):
         l0_aux=l0_aux,
         mass=mass,
         mass_inv=mass_inv,
-        mass_inv_hub=mass_inv_hub,
         first_moments=_first_moments(parts),
         inertia_b=hub.inertia_body(p.hub_mass, p.hub_radius, p.hub_height),
         ru_mass=ru_mass,

@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 
 import esail_jax as es
-from esail_jax import dynamics, initial, observables
+from esail_jax import dynamics, hub, initial, observables
 from esail_jax.dynamics import State
 from esail_jax.deployment import deployment_length, deployment_segments, insert_node
 from esail_jax.model import model_from_config
-from esail_jax.system import assemble, nodes
+from esail_jax.system import assemble, hub_block, hub_rows, nodes
 
 L0, L1, SPEED, START, DURATION = 100.0, 300.0, 1.0, 5.0, 215.0
 
@@ -122,6 +122,34 @@ def test_equations_conserve_mass_momentum_angular_momentum(model, k):
         _, rate = jax.jvp(fn, (t, y), (1.0, field))
         assert float(jnp.max(jnp.abs(rate))) < 1e-10 * float(scale), fn.__name__
     assert bool(jnp.all(jnp.isfinite(field.qd)))
+
+
+@pytest.mark.parametrize("k", [1, 2])
+def test_hub_rows_and_constraint_solve_inside_a_segment(model, k):
+    """7 s into a segment (``M(t)`` no longer ``M(t_ref)``): the hub rows and block of ``M(t)^-1``
+    equal the dense inverse's, and the accelerations satisfy the hub's acceleration constraints.
+
+    ``M`` has condition ~1e6 (the hub against 1 m elements): 1e-9 of the inverse's largest
+    entry; the constraint equation's terms are O(|q'|^2) ~ 1e-2 m/s^2: 1e-10 of them.
+    """
+    structure, params, _, segments = model
+    system0 = assemble(structure, params, _segment(segments, k))
+    t = float(segments.t_ref[k]) + 7.0
+    system_t = system0.at(t)
+    mass = np.asarray(system_t.mass_action(jnp.eye(structure.n_points)))
+    inv = np.linalg.inv(0.5 * (mass + mass.T))
+    scale = np.abs(inv).max()
+    np.testing.assert_allclose(np.asarray(hub_rows(system_t)), inv[:4], rtol=0, atol=1e-9 * scale)
+    np.testing.assert_allclose(np.asarray(hub_block(system_t)), inv[:4, :4], rtol=0, atol=1e-9 * scale)
+    y = _perturbed_state(system0)
+    accel = dynamics.evaluate(t, y, system0).accel
+    ph, phd = y.q[:, :4], y.qd[:, :4]
+    jac = hub.constraint_jacobian(ph)
+    beta = params.constraint_stabilization
+    terms = (hub.jacobian_action(jac, accel[:, :4]), hub.constraint_curvature(phd),
+             2.0 * beta * hub.jacobian_action(jac, phd), beta**2 * hub.constraints(ph, system0.d))
+    size = max(float(jnp.max(jnp.abs(x))) for x in terms)
+    assert float(jnp.max(jnp.abs(sum(terms)))) < 1e-10 * size
 
 
 def test_node_insertion_moves_with_the_paid_out_tether(model):

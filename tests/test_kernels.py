@@ -712,7 +712,7 @@ def test_assembled_mass_matrix_spd(assembled):
     # smallest node mass ~rho l0 / 6 ~ 6e-3 kg >> round-off 1e-16 * 1e3 kg
     assert ev.min() > 1e-3
     # the stored hub rows are those of the inverse (condition ~1e6: 1e-9)
-    np.testing.assert_allclose(np.asarray(sysm.mass_inv_hub) @ mass, np.eye(n)[:4], atol=1e-9)
+    np.testing.assert_allclose(np.asarray(system.hub_rows(sysm)) @ mass, np.eye(n)[:4], atol=1e-9)
 
 
 @pytest.mark.parametrize(
@@ -721,8 +721,8 @@ def test_assembled_mass_matrix_spd(assembled):
      Structure(count=5, main_elements=6, aux=False), Structure(count=4, main_elements=4, aux_elements=3,
      main_lumped=True, aux_lumped=True), Structure(count=6, main_elements=2, aux_elements=4, main_lumped=True)],
 )
-def test_condensed_mass_solve_matches_dense(structure):
-    """The static-condensation solve equals the dense solve (condition ~1e6: 1e-9 relative)."""
+def test_mass_solve_matches_dense(structure):
+    """The mass solve equals the dense solve (condition ~1e6: 1e-9 relative)."""
     sysm = _assemble(structure, Params())
     mass = dense_mass(sysm)
     f = np.random.default_rng(0).normal(size=(3, structure.n_points))
