@@ -33,7 +33,7 @@ import esail_jax as es
 from esail_jax import initial, integrate, stiffness
 from esail_jax.dynamics import vector_field
 from esail_jax.model import model_from_config
-from esail_jax.simulate import solve
+from esail_jax.simulate import solve, start
 from esail_jax.system import assemble
 
 from _table import write_table
@@ -119,18 +119,19 @@ def kernel_costs(cfg, repeats, n=200):
 
 
 def step_cost(count, elements, steps, repeats):
-    """Median wall time per fixed step (s) of a Dopri8 fixed-step run of ``steps`` steps."""
+    """Median wall time per fixed step (s) of a Dopri8 fixed-step run of ``steps`` steps (its start excluded)."""
     cfg = es.default_config().replace(**{
         "main_tether.count": count, "main_tether.elements": elements,
         "aux_tether.enabled": count >= 3, "solver.method": "dopri8", "solver.adaptive": False, "solver.dt0": 0.01,
         "output.duration": 0.01 * steps, "output.save_interval": 0.01 * steps, "output.progress": False,
     })
     model = model_from_config(cfg)
-    compiled = solve.lower(model).compile()
+    y0 = start(model)  # the spinning equilibrium's root find, outside the timing
+    compiled = solve.lower(model, y0).compile()
     times = []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        jax.block_until_ready(compiled(model))
+        jax.block_until_ready(compiled(model, y0))
         times.append(time.perf_counter() - t0)
     return statistics.median(times) / steps
 
