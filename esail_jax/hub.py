@@ -94,7 +94,7 @@ def schur_solve(schur, rhs):
     Gauss-Jordan elimination without pivoting, which is stable for a
     symmetric positive definite matrix: six broadcast row operations, which
     XLA:CPU runs in a fraction of the time of LAPACK's LU and its two
-    triangular solves (~1.5 us of a ~18 us right-hand side, docs/performance.md).
+    triangular solves (~1 us of a ~15 us right-hand side, docs/performance.md).
     """
     aug = jnp.concatenate([schur, rhs[:, None]], axis=1)
     for k in range(schur.shape[0]):

@@ -176,8 +176,8 @@ SAVE_WINDOW = 256
 """A single run's segment is handed at most this many of the saved times (:func:`save_window`), so
 its solve's save buffer, and its compiled shape, do not grow with the run's length: diffrax saves
 every time it is given, and handed the whole run's, clipped into the segment, a segment in the
-middle of a 15 h run evaluated ~450 observables at its start that the host then discarded (+34 %
-per step)."""
+middle of a 15 h run evaluated hundreds of observables at its start that the host then discarded
+(+19 % per segment at 7.5 h, +29 % at 13.9 h)."""
 
 
 def save_window(ts: np.ndarray, t_now: float, t1: float, first: bool, size: int):

@@ -129,8 +129,9 @@ def test_hub_rows_and_constraint_solve_inside_a_segment(model, k):
     """7 s into a segment (``M(t)`` no longer ``M(t_ref)``): the hub rows and block of ``M(t)^-1``
     equal the dense inverse's, and the accelerations satisfy the hub's acceleration constraints.
 
-    ``M`` has condition ~1e6 (the hub against 1 m elements): 1e-9 of the inverse's largest
-    entry; the constraint equation's terms are O(|q'|^2) ~ 1e-2 m/s^2: 1e-10 of them.
+    ``M`` has condition 4e3-7e4 here (the hub against light elements and the reeled nodes'
+    unit dummy masses): 1e-9 of the inverse's largest entry; the constraint equation's
+    terms are O(|q'|^2) = 2e-2 m/s^2 here: 1e-10 of them.
     """
     structure, params, _, segments = model
     system0 = assemble(structure, params, _segment(segments, k))
