@@ -181,7 +181,6 @@ def evaluate(t, state, system):
             tension_aux = jnp.zeros((0, s.aux_elements))
 
     with jax.named_scope("environment"):  # element loads are summed, then gathered to nodes once
-        f_hub = jnp.zeros_like(ph)
         tidal = p.gravity * environment.tidal_tensor(ref_pos, MU_SUN)
         sun_pos = ref_pos + ph[:, 0]
         wind, plasma = wind_at(t, sun_pos, p, s.wind_model)
@@ -207,6 +206,7 @@ def evaluate(t, state, system):
         f_aux = chain_forces(aux_a, aux_b) if s.aux else jnp.zeros_like(aux)
 
     with jax.named_scope("control"):
+        f_hub = jnp.zeros_like(ph)  # gravity is G q below, so only control acts on the hub points
         active = jnp.where((t >= p.control_start) & (t < p.control_stop), 1.0, 0.0)
         x_b = frame[:, 0]
         tau_c = jnp.zeros(3)
@@ -231,7 +231,8 @@ def evaluate(t, state, system):
     with jax.named_scope("constraint_solve"):
         force = scatter(f_hub, f_main, f_aux, s, system.anchor_coeffs, deployed)
         part, a0_hub = split_solve(system, force)
-        a0_hub = a0_hub + small_matmul(tidal, ph)  # gravity: M^-1 (M G q) = G q
+        gravity = small_matmul(tidal, q)  # M^-1 (M G q) = G q
+        a0_hub = a0_hub + gravity[:, :4]
         jac = hub.constraint_jacobian(ph)
         schur = hub.constraint_schur(jac, hub_block(system))
         beta = p.constraint_stabilization
@@ -242,7 +243,7 @@ def evaluate(t, state, system):
             + beta**2 * hub.constraints(ph, system.d)
         )
         lam = hub.schur_solve(schur, rhs)
-        accel = finish_solve(system, part, hub.jacobian_transpose_action(jac, lam)) + small_matmul(tidal, q)
+        accel = finish_solve(system, part, hub.jacobian_transpose_action(jac, lam)) + gravity
         if s.deployment:  # reeled nodes stay put (their coordinates are unused)
             m, ne = s.count, s.main_elements
             keep = jnp.tile(system.node_active[1:], m)

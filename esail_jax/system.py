@@ -385,33 +385,37 @@ def split_solve(system, f):
     """
     if system.structure.deployment:
         part = (f @ system.mass_inv) * _eigen_scale(system)
-        return part, part @ system.mass_inv[:4].T
-    part = f @ system.mass_inv
-    return part, part[:, :4]
+    else:
+        part = f @ system.mass_inv
+    return part, _hub_columns(system, part)
+
+
+def _hub_columns(system, part):
+    """The hub columns (k, 4) of ``finish_solve(system, part)``, without the full product."""
+    return part @ system.mass_inv[:4].T if system.structure.deployment else part[:, :4]
+
+
+def _hub_part(system):
+    """The hub rows of ``M^-1`` (4, n) as a ``part`` of :func:`split_solve` (scaled rows of ``V`` when deploying)."""
+    rows = system.mass_inv[:4]
+    return rows * _eigen_scale(system) if system.structure.deployment else rows
 
 
 def finish_solve(system, part, g=None):
     """``M^-1 (f - [g, 0])`` (k, n) from the ``part`` of :func:`split_solve`; ``g`` (k, 4) a hub force, or none."""
-    deploying = system.structure.deployment
     if g is not None:
-        rows = system.mass_inv[:4] * _eigen_scale(system) if deploying else system.mass_inv[:4]
-        part = part - small_matmul(g, rows)
-    return part @ system.mass_inv.T if deploying else part
+        part = part - small_matmul(g, _hub_part(system))
+    return part @ system.mass_inv.T if system.structure.deployment else part
 
 
 def hub_block(system):
     """The hub block (4, 4) 1/kg of ``M^-1`` (at ``system.tau`` for a deploying sail)."""
-    rows = system.mass_inv[:4]
-    if system.structure.deployment:
-        return (rows * _eigen_scale(system)) @ rows.T
-    return rows[:, :4]
+    return _hub_columns(system, _hub_part(system))
 
 
 def hub_rows(system):
     """The hub rows (4, n) 1/kg of ``M^-1`` (at ``system.tau`` for a deploying sail: one product)."""
-    if system.structure.deployment:
-        return (system.mass_inv[:4] * _eigen_scale(system)) @ system.mass_inv.T
-    return system.mass_inv[:4]
+    return finish_solve(system, _hub_part(system))
 
 
 class Segment(eqx.Module):
