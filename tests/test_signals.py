@@ -62,7 +62,9 @@ def test_sweep_keeps_finished_members(tmp_path):
     """Four members in blocks of one; SIGINT once the first block is done: member 0 is ``ok`` over
     the whole span, member 1 ``interrupted`` part way with its saves so far, members 2-3 never
     started (``interrupted`` at t = 0, nothing saved); the file is written and the exit is 1."""
-    duration = 150.0  # ~20 s per member here: the signal lands inside member 1
+    # A member takes ~8 s here (compile aside), the first block ~25 s with the compile; the signal,
+    # 1.5 s into member 1, lands well inside it and after several of its saves (every 5 s simulated).
+    duration = 450.0
     cfg = small_sail(**{"output.duration": duration, "output.save_interval": 5.0})
     path, out = tmp_path / "c.toml", tmp_path / "sweep.nc"
     path.write_text(cfg.to_toml())
@@ -71,7 +73,7 @@ def test_sweep_keeps_finished_members(tmp_path):
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     err = _Stderr(proc)
     err.wait_for("1/4")
-    time.sleep(2.0)
+    time.sleep(1.5)
     took, stdout, text = _interrupt(proc, err)
     assert took < EXIT_BOUND
     assert proc.returncode == 1, text
