@@ -201,7 +201,7 @@ def _root(residual, x0, args, rtol, atol, max_steps):
     Newton step with the dense Jacobian ``J`` (LU) gives the derivative
     ``dx = -J^-1 dr/dargs`` exactly at the root. Dogleg takes 5-25 steps on
     the example sails where Levenberg-Marquardt took 17-60, each cheaper:
-    the paper's sail's start takes ~60-90 ms instead of ~330-580 ms, a
+    the paper's sail's start takes ~60-100 ms instead of ~310-580 ms, a
     4 x 4 sail's ~2 ms instead of ~30 ms. Differentiating through
     optimistix's least-squares adjoint instead solves with ``J^T J``, whose
     condition number squares ``J``'s (~6e7 for a spinning sail: the
