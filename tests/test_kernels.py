@@ -711,7 +711,7 @@ def test_assembled_mass_matrix_spd(assembled):
     ev = np.linalg.eigvalsh(mass)
     # smallest node mass ~rho l0 / 6 ~ 6e-3 kg >> round-off 1e-16 * 1e3 kg
     assert ev.min() > 1e-3
-    # the stored hub rows are those of the inverse (condition ~1e6: 1e-9)
+    # the hub rows (hub_rows, no longer stored) are those of the inverse (condition ~1e6: 1e-9)
     np.testing.assert_allclose(np.asarray(system.hub_rows(sysm)) @ mass, np.eye(n)[:4], atol=1e-9)
 
 
