@@ -2,12 +2,15 @@
 
 With constant reel-out speed every node insertion time is known in advance,
 so a deploying run is a ``lax.scan`` over a fixed number of segments
-(``Ne + 3``; those that do not occur have zero length), each one
-:func:`esail_jax.integrate.integrate_system` of the system assembled for
-that segment: one compile serves any lengths, speed and start
-(docs/model.md section 8).
+(``Ne + 3``; those that do not occur have zero length and are skipped), each
+one :func:`esail_jax.integrate.integrate_system` of the system assembled for
+that segment, then one solve of the standing sail the reels leave when they
+stop (:func:`settled_system`): one compile serves any lengths, speed and
+start (docs/model.md section 8).
 """
 
+
+import dataclasses
 
 import diffrax
 import jax
@@ -18,11 +21,39 @@ from .integrate import Solution, integrate_system
 from .system import Segment, assemble, element_length
 
 
+def _payout_time(params):
+    """How long (s) the reels pay out: the length to pay out over the speed (0 at speed 0, nothing to pay out)."""
+    p = params
+    moving = p.deployment_speed > 0
+    return jnp.where(moving, (p.deployment_final_length - p.deployment_initial_length)
+                     / jnp.where(moving, p.deployment_speed, 1.0), 0.0)
+
+
 def deployment_length(params, t):
     """Deployed main-tether length (m) at time ``t`` (s)."""
     p = params
-    span = (p.deployment_final_length - p.deployment_initial_length) / p.deployment_speed
-    return p.deployment_initial_length + p.deployment_speed * jnp.clip(t - p.deployment_start, 0.0, span)
+    return p.deployment_initial_length + p.deployment_speed * jnp.clip(t - p.deployment_start, 0.0, _payout_time(p))
+
+
+def reel_stop(params):
+    """The time (s) the reels stop: the deployment's start plus its pay-out time."""
+    return params.deployment_start + _payout_time(params)
+
+
+def settled_system(structure, params):
+    """The System of a deploying sail once its reels have stopped: a standing sail at the final length.
+
+    Every node is out and nothing moves on the reels, so the mass matrix is
+    constant: the standing structure, with the lengths and masses the
+    reel-out left (the aux tethers' end elements longer than their middle
+    ones) and one product for ``M^-1``, where a deploying segment needs two
+    and its moving lengths: a right-hand side of the paper's sail costs
+    about half (14 us against 29 us).
+    """
+    ne = structure.main_elements
+    final = Segment(t_ref=reel_stop(params), length=params.deployment_final_length, rate=jnp.zeros(()),
+                    active=jnp.asarray(ne, jnp.int32))
+    return assemble(dataclasses.replace(structure, deployment=False), params, final)
 
 
 def deployment_segments(structure, params, duration):
@@ -35,9 +66,10 @@ def deployment_segments(structure, params, duration):
     p, ne = params, structure.main_elements
     le = element_length(structure, p)
     start = p.deployment_start
-    stop = start + (p.deployment_final_length - p.deployment_initial_length) / p.deployment_speed
+    stop = reel_stop(p)
     first = jnp.clip(jnp.floor(p.deployment_initial_length / le), 1, ne)
-    inserts = start + ((first + 1 + jnp.arange(ne)) * le - p.deployment_initial_length) / p.deployment_speed
+    inserts = start + ((first + 1 + jnp.arange(ne)) * le - p.deployment_initial_length) / jnp.where(
+        p.deployment_speed > 0, p.deployment_speed, 1.0)  # at speed 0 clipped to the stop, = start, below
     marks = jnp.concatenate([jnp.zeros(1), jnp.stack([start]), jnp.clip(inserts, start, stop),
                              jnp.stack([stop, duration])])
     bounds = jnp.sort(jnp.clip(marks, 0.0, duration))
@@ -88,13 +120,27 @@ def first_system(structure, params, segments):
 
 
 def solve_deploying(model, y0) -> Solution:
-    """:func:`esail_jax.simulate.solve` for a deploying sail from ``y0``: one solve per segment in a ``lax.scan``."""
+    """:func:`esail_jax.simulate.solve` for a deploying sail from ``y0``.
+
+    One solve per segment of the reel-out in a ``lax.scan``, then one solve
+    of the sail it left (:func:`settled_system`) from the reels' stop on.
+    """
     structure, params, controls, ts, options = model.structure, model.params, model.controls, model.ts, model.options
     bounds, segments = deployment_segments(structure, params, controls.duration)
+    stop = reel_stop(params)
     system0 = first_system(structure, params, segments)
 
     def piece(system, state, t0, t1):
         return integrate_system(system, state, t0, t1, jnp.clip(ts, t0, t1), options=options, controls=controls)
+
+    def merge(sol, t0, t1, obs_acc, stats):
+        """The saves of ``sol`` (from ``t0`` to ``t1``) in place of those accumulated, and its step counts added."""
+        inside = (ts >= t0) & (ts <= t1)
+        obs_acc = jax.tree.map(
+            lambda new, old: jnp.where(inside.reshape((-1,) + (1,) * (new.ndim - 1)), new, old),
+            sol.observables, obs_acc,
+        )
+        return obs_acc, jax.tree.map(lambda a, b: a + b, stats, sol.stats)
 
     probe = jax.eval_shape(lambda: piece(system0, y0, 0.0, controls.duration))
     obs0 = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), probe.observables)
@@ -102,25 +148,37 @@ def solve_deploying(model, y0) -> Solution:
 
     def segment_step(carry, k):
         state, t_now, result, obs_acc, stats = carry
-        seg = jax.tree.map(lambda x: x[k], segments)
-        system = assemble(structure, params, seg)
         ok = result == diffrax.RESULTS.successful
-        t1 = jnp.where(ok, jnp.maximum(bounds[k + 1], t_now), t_now)
-        sol = piece(system, state, t_now, t1)
-        inside = (ts >= t_now) & (ts <= t1) & ok
-        obs_acc = jax.tree.map(
-            lambda new, old: jnp.where(inside.reshape((-1,) + (1,) * (new.ndim - 1)), new, old),
-            sol.observables, obs_acc,
-        )
-        stats = jax.tree.map(lambda a, b: a + b, stats, sol.stats)
-        nxt = jax.tree.map(lambda x: x[jnp.minimum(k + 1, bounds.shape[0] - 2)], segments)
-        reached = (t_now < bounds[k + 1]) & (sol.t_end >= bounds[k + 1])  # not a segment an earlier chunk ended
-        grow = ok & reached & (k + 1 < bounds.shape[0] - 1) & (nxt.active > seg.active)
-        inserted = insert_node(sol.final, system, deployment_length(params, sol.t_end), nxt.active)
-        final = jax.tree.map(lambda a, b: jnp.where(grow, a, b), inserted, sol.final)
-        result = diffrax.RESULTS.where(ok, sol.result, result)
-        return (final, jnp.where(ok, sol.t_end, t_now), result, obs_acc, stats), None
+        t1 = jnp.where(ok, jnp.maximum(jnp.minimum(bounds[k + 1], stop), t_now), t_now)
+
+        def advance(carry):
+            state, t_now, result, obs_acc, stats = carry
+            seg = jax.tree.map(lambda x: x[k], segments)
+            system = assemble(structure, params, seg)
+            sol = piece(system, state, t_now, t1)
+            obs_acc, stats = merge(sol, t_now, t1, obs_acc, stats)
+            nxt = jax.tree.map(lambda x: x[jnp.minimum(k + 1, bounds.shape[0] - 2)], segments)
+            reached = (t_now < bounds[k + 1]) & (sol.t_end >= bounds[k + 1])
+            grow = reached & (k + 1 < bounds.shape[0] - 1) & (nxt.active > seg.active)
+            inserted = insert_node(sol.final, system, deployment_length(params, sol.t_end), nxt.active)
+            final = jax.tree.map(lambda a, b: jnp.where(grow, a, b), inserted, sol.final)
+            return final, sol.t_end, sol.result, obs_acc, stats
+
+        # a segment over, not begun or after a failure is not assembled or integrated (vmapped, it is of no length)
+        return jax.lax.cond(t1 > t_now, advance, lambda c: c, carry), None
 
     init = (y0, controls.start, diffrax.RESULTS.successful, obs0, stats0)
-    (final, t_end, result, obs, stats), _ = jax.lax.scan(segment_step, init, jnp.arange(bounds.shape[0] - 1))
-    return Solution(obs, final, t_end, result, stats)
+    carry, _ = jax.lax.scan(segment_step, init, jnp.arange(bounds.shape[0] - 1))
+    state, t_now, result = carry[:3]
+
+    settled = (result == diffrax.RESULTS.successful) & (t_now >= stop) & (t_now < controls.duration)
+    t1 = jnp.where(settled, controls.duration, t_now)  # vmapped, both branches run: then of no length
+
+    def settle(carry):
+        state, t_now, result, obs_acc, stats = carry
+        sol = piece(settled_system(structure, params), state, t_now, t1)
+        obs_acc, stats = merge(sol, t_now, t1, obs_acc, stats)
+        return sol.final, sol.t_end, sol.result, obs_acc, stats
+
+    state, t_end, result, obs, stats = jax.lax.cond(settled, settle, lambda c: c, carry)
+    return Solution(obs, state, t_end, result, stats)

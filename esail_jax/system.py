@@ -457,6 +457,39 @@ def chord(structure, params, length):
     return config.aux_chord(params.hub_radius, length, structure.count)
 
 
+def _deployed_parts(structure, params, coeffs, segment):
+    """Lengths and masses of a deploying sail in ``segment``, and their rates: ``(parts, rate_parts, aux_rate_a)``.
+
+    The main tethers' root elements grow at the reel speed; the aux tethers
+    leave reels in the remote units, so their two end elements grow by half
+    the chord's growth each (``aux_rate_a`` (m_aux, Na) m/s of it at each
+    element's first end), and the remote units lose the aux tether they pay
+    out; the main reels at the anchors lose what they pay out.
+    """
+    s, p = structure, params
+    m, na = s.count, s.aux_elements
+    zeros_m = jnp.zeros(m)
+    l0_main, node_active = deployed_chain(s, p, segment.length, segment.active)
+    root = (jnp.arange(s.main_elements) == s.main_elements - segment.active)
+    l0_main_rate = jnp.broadcast_to(root * segment.rate, l0_main.shape)
+    sin = jnp.sin(jnp.pi / m)
+    at_a, at_b = 0.5 * (jnp.arange(na) == 0), 0.5 * (jnp.arange(na) == na - 1)
+    grown = chord(s, p, segment.length) - chord(s, p, p.deployment_initial_length)
+    shape = (s.aux_count, na)
+    l0_aux = jnp.broadcast_to(chord(s, p, p.deployment_initial_length) / na + grown * (at_a + at_b), shape)
+    aux_rate_a = jnp.broadcast_to(2.0 * sin * segment.rate * at_a, shape)
+    l0_aux_rate = jnp.broadcast_to(2.0 * sin * segment.rate * (at_a + at_b), shape)
+    stowed = p.aux_linear_density * (chord(s, p, p.deployment_final_length) - chord(s, p, segment.length))
+    ru_mass = zeros_m + p.remote_unit_mass + (stowed if s.aux else 0.0)
+    ru_mass_rate = zeros_m - (p.aux_linear_density * 2.0 * sin * segment.rate if s.aux else 0.0)
+    reel_mass = zeros_m + p.main_linear_density * (p.deployment_final_length - segment.length)
+    reel_mass_rate = zeros_m - p.main_linear_density * segment.rate
+    d = p.hub_height
+    parts = MassParts(s, p, d, coeffs, l0_main, l0_aux, ru_mass, reel_mass, node_active)
+    rate_parts = MassParts(s, p, d, coeffs, l0_main_rate, l0_aux_rate, ru_mass_rate, reel_mass_rate, node_active)
+    return parts, rate_parts, aux_rate_a
+
+
 def assemble(structure, params, segment=None):
     """Derive the :class:`System` (mass matrix factored once) from structure and parameters.
 
@@ -464,46 +497,33 @@ def assemble(structure, params, segment=None):
     mass matrix is linear in time, ``M0 + tau M1``, and is diagonalised once
     by the generalized eigenproblem ``M1 v = lambda M0 v`` (``V^T M0 V = I``),
     so that ``M(tau)^-1 = V diag(1 / (1 + tau lambda)) V^T`` at any time.
+    A standing structure given a ``segment`` is the sail a deployment left
+    there, its reels stopped and every node out (``segment.active`` the
+    capacity): that segment's lengths and masses, held constant.
     """
     s, p = structure, params
     d = p.hub_height
     m, n = s.count, s.n_points
     coeffs = anchor_coefficients(p, s, d)
-    zeros_m = jnp.zeros(m)
     if s.deployment:
-        l0_main, node_active = deployed_chain(s, p, segment.length, segment.active)
-        root = (jnp.arange(s.main_elements) == s.main_elements - segment.active)
-        l0_main_rate = jnp.broadcast_to(root * segment.rate, l0_main.shape)
-        sin = jnp.sin(jnp.pi / m)
-        # aux tether leaves the reels in the RUs: its two end elements grow by half the chord's growth
-        na = s.aux_elements
-        at_a, at_b = 0.5 * (jnp.arange(na) == 0), 0.5 * (jnp.arange(na) == na - 1)
-        grown = chord(s, p, segment.length) - chord(s, p, p.deployment_initial_length)
-        shape = (s.aux_count, na)
-        l0_aux = jnp.broadcast_to(chord(s, p, p.deployment_initial_length) / na + grown * (at_a + at_b), shape)
-        aux_rate_a = jnp.broadcast_to(2.0 * sin * segment.rate * at_a, shape)
-        l0_aux_rate = jnp.broadcast_to(2.0 * sin * segment.rate * (at_a + at_b), shape)
-        stowed = p.aux_linear_density * (chord(s, p, p.deployment_final_length) - chord(s, p, segment.length))
-        ru_mass = zeros_m + p.remote_unit_mass + (stowed if s.aux else 0.0)
-        ru_mass_rate = zeros_m - (p.aux_linear_density * 2.0 * sin * segment.rate if s.aux else 0.0)
-        reel_mass = zeros_m + p.main_linear_density * (p.deployment_final_length - segment.length)
-        reel_mass_rate = zeros_m - p.main_linear_density * segment.rate
+        parts, rate_parts, aux_rate_a = _deployed_parts(s, p, coeffs, segment)
         t_ref = segment.t_ref
     else:
-        l0_main = jnp.full((m, s.main_elements), p.main_length / s.main_elements)
-        l0_aux = jnp.full((s.aux_count, s.aux_elements), p.aux_length / s.aux_elements)
-        node_active = jnp.ones(s.main_elements + 1)
-        l0_main_rate, l0_aux_rate = jnp.zeros_like(l0_main), jnp.zeros_like(l0_aux)
-        aux_rate_a = l0_aux_rate
-        ru_mass, reel_mass = zeros_m + p.remote_unit_mass, zeros_m
-        ru_mass_rate, reel_mass_rate = zeros_m, zeros_m
-        t_ref = jnp.zeros(())
-    parts = MassParts(s, p, d, coeffs, l0_main, l0_aux, ru_mass, reel_mass, node_active)
+        if segment is None:
+            l0_main = jnp.full((m, s.main_elements), p.main_length / s.main_elements)
+            l0_aux = jnp.full((s.aux_count, s.aux_elements), p.aux_length / s.aux_elements)
+            zeros_m = jnp.zeros(m)
+            parts = MassParts(s, p, d, coeffs, l0_main, l0_aux, zeros_m + p.remote_unit_mass, zeros_m,
+                              jnp.ones(s.main_elements + 1))
+        else:
+            parts = _deployed_parts(s, p, coeffs, segment)[0]
+        rate_parts = eqx.tree_at(lambda x: (x.l0_main, x.l0_aux, x.ru_mass, x.reel_mass), parts,
+                                 replace_fn=jnp.zeros_like)  # nothing moves
+        aux_rate_a, t_ref = rate_parts.l0_aux, jnp.zeros(())
     eye = jnp.eye(n)
     mass = mass_action(eye, parts)
     mass = 0.5 * (mass + mass.T)
     if s.deployment:
-        rate_parts = MassParts(s, p, d, coeffs, l0_main_rate, l0_aux_rate, ru_mass_rate, reel_mass_rate, node_active)
         rate = mass_action(eye, rate_parts, hub_mass=0.0, dummy=False)
         rate = 0.5 * (rate + rate.T)
         chol = jnp.linalg.cholesky(mass)
@@ -520,21 +540,21 @@ def assemble(structure, params, segment=None):
         params=p,
         d=d,
         anchor_coeffs=coeffs,
-        l0_main=l0_main,
-        l0_aux=l0_aux,
+        l0_main=parts.l0_main,
+        l0_aux=parts.l0_aux,
         mass=mass,
         mass_inv=mass_inv,
         first_moments=_first_moments(parts),
         inertia_b=hub.inertia_body(p.hub_mass, p.hub_radius, p.hub_height),
-        ru_mass=ru_mass,
-        reel_mass=reel_mass,
-        node_active=node_active,
+        ru_mass=parts.ru_mass,
+        reel_mass=parts.reel_mass,
+        node_active=parts.node_active,
         t_ref=t_ref,
         tau=jnp.zeros(()),
-        l0_main_rate=l0_main_rate,
-        l0_aux_rate=l0_aux_rate,
+        l0_main_rate=rate_parts.l0_main,
+        l0_aux_rate=rate_parts.l0_aux,
         aux_rate_a=aux_rate_a,
-        ru_mass_rate=ru_mass_rate,
-        reel_mass_rate=reel_mass_rate,
+        ru_mass_rate=rate_parts.ru_mass,
+        reel_mass_rate=rate_parts.reel_mass,
         mass_rates=mass_rates,
     )

@@ -13,7 +13,7 @@ import pytest
 import esail_jax as es
 from esail_jax import dynamics, hub, initial, observables
 from esail_jax.dynamics import State
-from esail_jax.deployment import deployment_length, deployment_segments, insert_node
+from esail_jax.deployment import deployment_length, deployment_segments, insert_node, reel_stop, settled_system
 from esail_jax.model import model_from_config
 from esail_jax.system import assemble, hub_block, hub_rows, nodes
 
@@ -151,6 +151,52 @@ def test_hub_rows_and_constraint_solve_inside_a_segment(model, k):
              2.0 * beta * hub.jacobian_action(jac, phd), beta**2 * hub.constraints(ph, system0.d))
     size = max(float(jnp.max(jnp.abs(x))) for x in terms)
     assert float(jnp.max(jnp.abs(sum(terms)))) < 1e-10 * size
+
+
+def test_a_deployment_at_speed_zero_stands():
+    """Speed 0 (allowed when the initial and final lengths agree): the sail stands fully deployed.
+
+    The speed is traced, so it reuses the module's compiled solve; the reels
+    stop at the start, so the whole run is the settled sail: lengths fixed
+    to 1e-12 and angular momentum conserved to 1e-6, as in the reel-out run.
+    (It once divided zero by zero and failed at t = 0.)
+    """
+    cfg = _config(**{"deployment.speed": 0.0, "deployment.initial_length": L1})
+    standing = es.simulate(cfg, y0=_start(cfg, "unstretched"))
+    assert standing.attrs["status"] == "ok" and float(standing.time[-1]) == DURATION
+    np.testing.assert_allclose(standing.tether_length_main.values, L1, rtol=1e-12)
+    h = standing.angular_momentum.values
+    assert np.max(np.linalg.norm(h - h[0], axis=1)) < 1e-6 * np.linalg.norm(h[0])
+
+
+def test_the_settled_sail_is_the_deployed_one():
+    """After the reels stop the run integrates a standing System; it is the last segment's, exactly.
+
+    Three aux elements, so that the reel-out leaves them unequal (its end
+    elements grew, the middle one did not): the settled sail keeps those
+    lengths, and its one-product ``M^-1`` gives the deploying sail's
+    accelerations (two products, at the same masses) and observables to
+    round-off, 1e-12 of each one's largest entry.
+    """
+    built = model_from_config(_config(**{"aux_tether.elements": 3, "control.mode": "hub+remote"}))
+    structure, params = built.structure, built.params
+    bounds, segments = deployment_segments(structure, params, jnp.asarray(DURATION))
+    last = _segment(segments, len(bounds) - 2)
+    assert float(last.t_ref) == pytest.approx(float(reel_stop(params))) and float(last.rate) == 0.0
+    deployed, settled = assemble(structure, params, last), settled_system(structure, params)
+    assert not settled.structure.deployment
+    aux = np.asarray(settled.l0_aux[0])
+    assert aux[0] == aux[2] > aux[1] and np.sum(aux) == pytest.approx(2.0 * (1.0 + L1) * np.sin(np.pi / 4))
+    np.testing.assert_array_equal(np.asarray(settled.l0_aux), np.asarray(deployed.l0_aux))
+    y = _perturbed_state(settled)
+    t = DURATION - 3.0
+    a_deployed = dynamics.vector_field(t, y, deployed).qd
+    a_settled = dynamics.vector_field(t, y, settled).qd
+    assert float(jnp.max(jnp.abs(a_settled - a_deployed))) < 1e-12 * float(jnp.max(jnp.abs(a_deployed)))
+    seen, expected = observables.observe(t, y, settled), observables.observe(t, y, deployed)
+    for key in ("energy", "angular_momentum", "linear_momentum", "tension_main", "spin_rate", "r_cm_b"):
+        scale = float(jnp.max(jnp.abs(expected[key])))
+        assert float(jnp.max(jnp.abs(seen[key] - expected[key]))) <= 1e-12 * scale, key
 
 
 def test_node_insertion_moves_with_the_paid_out_tether(model):
