@@ -142,6 +142,8 @@ class _Run:
         status = STATUS[int(status_code(sol.result))]
         if status == "max_steps" and self.stats[0] < self.max_steps:
             status = "ok"  # the segment's steps are done; the next call goes on from t_end
+        if status == "ok" and t_end <= self.t_now < t_stop:
+            status = "failed"  # a solve that ends where it began would be called again forever
         kept, self.status, self.message = settle(times, piece, status, t_end, self.duration, self.monitor)
         times, piece = times[:kept], {k: v[:kept] for k, v in piece.items()}
         if self.status in ("slack", "constraint"):  # the run ends at the save that failed
