@@ -140,14 +140,15 @@ class System(eqx.Module):
     l0_main: jax.Array  # (m, Ne) unstretched element lengths (m)
     l0_aux: jax.Array  # (m_aux, Na)
     mass: jax.Array  # (n, n) the reduced mass matrix (kg); deployment: at t_ref
-    mass_inv: jax.Array  # (n, n) inverse of the reduced mass matrix (1/kg); deployment: basis V
+    mass_inv: jax.Array  # (n, n) inverse of the reduced mass matrix (1/kg); deployment: at t_ref
     first_moments: jax.Array  # (n,) integral of each coordinate's shape function (kg)
     inertia_b: jax.Array  # (3, 3) hub inertia in body axes
     ru_mass: jax.Array  # (m,) remote-unit masses (kg), with any stowed aux tether
     reel_mass: jax.Array  # (m,) undeployed main tether on the reel at each anchor (kg)
     node_active: jax.Array  # (Ne+1,) 1 for deployed main nodes (the anchor included), 0 on the reel
-    # deployment only (zeros otherwise): everything above is linear in time
-    # within a segment, M(t) = M0 + (t - t_ref) M1 = V^-T (I + tau diag(mass_rates)) V^-1
+    # deployment only (zeros, or no modes, otherwise): everything above is linear in time within a
+    # segment, M(t) = M0 + tau M1 with V^T M0 V = I, V^T M1 V = diag(lambda), so that
+    # M(t)^-1 = M0^-1 + V_r diag(1 / (1 + tau lambda) - 1) V_r^T over the r modes with lambda != 0
     t_ref: jax.Array  # () s
     tau: jax.Array  # () s, time since t_ref of this snapshot
     l0_main_rate: jax.Array  # (m, Ne) m/s
@@ -155,7 +156,8 @@ class System(eqx.Module):
     aux_rate_a: jax.Array  # (m_aux, Na) m/s of l0_aux_rate entering at the element's first end
     ru_mass_rate: jax.Array  # (m,) kg/s
     reel_mass_rate: jax.Array  # (m,) kg/s
-    mass_rates: jax.Array  # (n,) 1/s, generalized eigenvalues of (M1, M0)
+    mass_modes: jax.Array  # (n, r) V_r, the modes of M1 (r = mode_count(structure), 0 standing)
+    mass_rates: jax.Array  # (r,) 1/s, their generalized eigenvalues lambda of (M1, M0)
 
     @property
     def ea_main(self):
@@ -369,53 +371,65 @@ def mass_solve(system, f):
     return finish_solve(system, split_solve(system, f)[0])
 
 
-def _eigen_scale(system):
-    """``1 / (1 + tau lambda)`` (n,): the diagonal of a deploying sail's ``M(t)^-1`` in the basis ``V``."""
-    return 1.0 / (1.0 + system.tau * system.mass_rates)
+def _mode_weights(system):
+    """``1 / (1 + tau lambda) - 1`` (r,): how far ``M(t)^-1`` departs from ``M0^-1`` along each mode of ``M1``."""
+    lam = system.mass_rates
+    return -system.tau * lam / (1.0 + system.tau * lam)
+
+
+def _moving_part(system, x):
+    """``x V_r diag(w) V_r^T`` (k, n) for ``x`` (k, n): what ``M(t)^-1`` adds to ``M0^-1``, or None when nothing moves."""
+    modes = system.mass_modes
+    if modes.shape[1] == 0:
+        return None
+    return ((x @ modes) * _mode_weights(system)) @ modes.T
 
 
 def split_solve(system, f):
-    """``M^-1 f`` in two parts, for a force on the hub found from the hub's part: ``(part, hub)``.
+    """``M^-1 f`` (k, n) and its hub columns (k, 4), from which a hub force ``g`` is found (:func:`finish_solve`).
 
-    ``hub`` (k, 4) are the hub columns of ``M^-1 f``; :func:`finish_solve` of
-    ``part`` gives ``M^-1 (f - [g, 0])`` for a hub force ``g`` (k, 4). A
-    deploying sail's ``M(t)^-1 = V diag(1 / (1 + tau lambda)) V^T`` is two
-    products with the hub force entering between them, so its hub rows
-    never need a product of their own.
+    A deploying sail's ``M(t)^-1 = M0^-1 + V_r diag(w) V_r^T``: the dense
+    inverse at the segment's start and the ``r`` modes of ``M1`` (few: only
+    the root, the remote-unit and the aux end elements change mass), so one
+    dense product and two thin ones.
     """
-    if system.structure.deployment:
-        part = (f @ system.mass_inv) * _eigen_scale(system)
-    else:
-        part = f @ system.mass_inv
-    return part, _hub_columns(system, part)
-
-
-def _hub_columns(system, part):
-    """The hub columns (k, 4) of ``finish_solve(system, part)``, without the full product."""
-    return part @ system.mass_inv[:4].T if system.structure.deployment else part[:, :4]
-
-
-def _hub_part(system):
-    """The hub rows of ``M^-1`` (4, n) as a ``part`` of :func:`split_solve` (scaled rows of ``V`` when deploying)."""
-    rows = system.mass_inv[:4]
-    return rows * _eigen_scale(system) if system.structure.deployment else rows
+    part = f @ system.mass_inv
+    moving = _moving_part(system, f)
+    if moving is not None:
+        part = part + moving
+    return part, part[:, :4]
 
 
 def finish_solve(system, part, g=None):
-    """``M^-1 (f - [g, 0])`` (k, n) from the ``part`` of :func:`split_solve`; ``g`` (k, 4) a hub force, or none."""
-    if g is not None:
-        part = part - small_matmul(g, _hub_part(system))
-    return part @ system.mass_inv.T if system.structure.deployment else part
+    """``M^-1 (f - [g, 0])`` (k, n) from ``part = M^-1 f`` of :func:`split_solve`; ``g`` (k, 4) a hub force, or none."""
+    return part if g is None else part - small_matmul(g, hub_rows(system))
+
+
+def hub_rows(system):
+    """The hub rows (4, n) 1/kg of ``M^-1`` (at ``system.tau`` for a deploying sail)."""
+    rows = system.mass_inv[:4]
+    modes = system.mass_modes
+    if modes.shape[1] == 0:
+        return rows
+    return rows + (modes[:4] * _mode_weights(system)) @ modes.T
 
 
 def hub_block(system):
     """The hub block (4, 4) 1/kg of ``M^-1`` (at ``system.tau`` for a deploying sail)."""
-    return _hub_columns(system, _hub_part(system))
+    return hub_rows(system)[:, :4]
 
 
-def hub_rows(system):
-    """The hub rows (4, n) 1/kg of ``M^-1`` (at ``system.tau`` for a deploying sail: one product)."""
-    return finish_solve(system, _hub_part(system))
+def mode_count(structure):
+    """How many modes ``r`` of a deploying sail's ``M1`` can be nonzero: the coordinates a changing mass touches.
+
+    The hub (4: the reels and the root elements' anchor ends), each main
+    tether's root-element outer node and remote-unit node (2 m), and the aux
+    tethers' interior nodes next to the remote units (up to 2 m).
+    """
+    if not structure.deployment:
+        return 0
+    aux = structure.aux_count * min(structure.aux_elements - 1, 2)
+    return min(structure.n_points, 4 + 2 * structure.count + aux)
 
 
 class Segment(eqx.Module):
@@ -529,12 +543,15 @@ def assemble(structure, params, segment=None):
         chol = jnp.linalg.cholesky(mass)
         half = jax.scipy.linalg.solve_triangular(chol, rate, lower=True)
         reduced = jax.scipy.linalg.solve_triangular(chol, half.T, lower=True)
-        mass_rates, vecs = jnp.linalg.eigh(0.5 * (reduced + reduced.T))
-        mass_inv = jax.scipy.linalg.solve_triangular(chol.T, vecs, lower=False)  # the basis V
+        rates, vecs = jnp.linalg.eigh(0.5 * (reduced + reduced.T))
+        basis = jax.scipy.linalg.solve_triangular(chol.T, vecs, lower=False)  # V, V^T M0 V = I
+        keep = jnp.argsort(-jnp.abs(rates))[: mode_count(s)]  # the others are zero to round-off
+        modes, mass_rates = basis[:, keep], rates[keep]
+        mass_inv = jax.scipy.linalg.cho_solve((chol, True), eye)
     else:
         mass_inv = jax.scipy.linalg.cho_solve(jax.scipy.linalg.cho_factor(mass), eye)
-        mass_inv = 0.5 * (mass_inv + mass_inv.T)
-        mass_rates = jnp.zeros(n)
+        modes, mass_rates = jnp.zeros((n, 0)), jnp.zeros(0)
+    mass_inv = 0.5 * (mass_inv + mass_inv.T)
     return System(
         structure=s,
         params=p,
@@ -544,6 +561,7 @@ def assemble(structure, params, segment=None):
         l0_aux=parts.l0_aux,
         mass=mass,
         mass_inv=mass_inv,
+        mass_modes=modes,
         first_moments=_first_moments(parts),
         inertia_b=hub.inertia_body(p.hub_mass, p.hub_radius, p.hub_height),
         ru_mass=parts.ru_mass,
