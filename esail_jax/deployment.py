@@ -46,9 +46,9 @@ def settled_system(structure, params):
     Every node is out and nothing moves on the reels, so the mass matrix is
     constant: the standing structure, with the lengths and masses the
     reel-out left (the aux tethers' end elements longer than their middle
-    ones) and one product for ``M^-1``, where a deploying segment needs two
-    and its moving lengths: a right-hand side of the paper's sail costs
-    about half (14 us against 29 us).
+    ones) and a constant ``M^-1``, without a deploying segment's moving
+    lengths, modes of ``M1``, node masks and growth flux: a right-hand side
+    of the paper's sail costs about half (14 us against 30 us).
     """
     ne = structure.main_elements
     final = Segment(t_ref=reel_stop(params), length=params.deployment_final_length, rate=jnp.zeros(()),
@@ -169,7 +169,7 @@ def solve_deploying(model, y0) -> Solution:
 
     init = (y0, controls.start, diffrax.RESULTS.successful, obs0, stats0)
     carry, _ = jax.lax.scan(segment_step, init, jnp.arange(bounds.shape[0] - 1))
-    state, t_now, result = carry[:3]
+    t_now, result = carry[1], carry[2]
 
     settled = (result == diffrax.RESULTS.successful) & (t_now >= stop) & (t_now < controls.duration)
     t1 = jnp.where(settled, controls.duration, t_now)  # vmapped, both branches run: then of no length

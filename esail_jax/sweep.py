@@ -24,8 +24,10 @@ integrated on one device in one diffrax solve. Two modes:
   block's steps (the smallest any member needs), and ``solver.max_steps``
   counts for the block.
 * ``"independent"``: ``jax.vmap`` of :func:`esail_jax.simulate.solve`:
-  per-member step-size control and status, bitwise the single run's
-  results, but several times slower per member on a CPU (the batched
+  per-member step-size control and status, as in a single run (which
+  restarts its controller every ``SEGMENT_STEPS`` steps, so beyond those the
+  two agree to the tolerance, not bitwise: 1.2e-5 of a 0.1 rad/s spin over
+  a 14 000-step deploying run), but several times slower per member on a CPU (the batched
   ``while_loop`` evaluates every ``cond`` branch as a ``select``, copies the
   saved buffers each step and runs until the slowest member ends).
 

@@ -510,7 +510,8 @@ def assemble(structure, params, segment=None):
     A deploying structure takes the :class:`Segment` it is assembled for: its
     mass matrix is linear in time, ``M0 + tau M1``, and is diagonalised once
     by the generalized eigenproblem ``M1 v = lambda M0 v`` (``V^T M0 V = I``),
-    so that ``M(tau)^-1 = V diag(1 / (1 + tau lambda)) V^T`` at any time.
+    so that ``M(tau)^-1 = M0^-1 + V_r diag(1 / (1 + tau lambda) - 1) V_r^T``
+    at any time, over the ``r`` (:func:`mode_count`) modes whose mass changes.
     A standing structure given a ``segment`` is the sail a deployment left
     there, its reels stopped and every node out (``segment.active`` the
     capacity): that segment's lengths and masses, held constant.
