@@ -117,7 +117,7 @@ def _thrust_loads(main, wind, plasma, volts, p):
     """
     xa, xb = ends(main)
     dx = xb - xa
-    length = jnp.sqrt(jnp.sum(dx * dx, axis=0))
+    length = tether.length(dx)
     tangent = _unit(dx)
     f = environment.thrust_per_length(
         tangent, wind[:, None, None], plasma[1], plasma[2], volts, p.main_radius, p.thrust_coefficient

@@ -19,6 +19,17 @@ def _dot(a, b):
     return jnp.sum(a * b, axis=0)
 
 
+def length(d):
+    """``|d|`` over the leading (xyz) axis, with a finite derivative (zero) where ``d = 0``.
+
+    A deploying sail's reeled elements have both nodes at the anchor; a plain
+    ``sqrt`` there has an infinite slope, and its ``0 * inf`` would make every
+    derivative of the run NaN.
+    """
+    n2 = _dot(d, d)
+    return jnp.sqrt(jnp.where(n2 > 0, n2, 1.0)) * (n2 > 0)
+
+
 def mass_matrix(rho, l0, lumped):
     """Scalar element mass matrix (2, 2) kg; the full one is ``kron(M, I3)``.
 
@@ -102,8 +113,7 @@ def strain_energy(xa, xb, l0, ea, smooth_width=None):
 def tension(xa, xb, va, vb, l0, ea, damping, smooth_width=None):
     """Tension magnitude (N): the true force ``N |xb - xa| / l0`` carried by the element."""
     n = axial_force(xa, xb, va, vb, l0, ea, damping, smooth_width)
-    d = xb - xa
-    return n * jnp.sqrt(_dot(d, d)) / l0
+    return n * length(xb - xa) / l0
 
 
 def tangent_stiffness(xa, xb, va, vb, l0, ea, damping, shift, smooth_width=None):

@@ -380,3 +380,24 @@ def test_spinning_sail_inertia_against_the_flat_budget(monkeypatch):
     assert abs((ratio - 1.0) / (2.0 * strain) - 1.0) < 0.1
     ringed = rd.spinning_inertia(cfg, [w])[0] / rd.spin_inertia(cfg, length)
     assert ringed - 1.0 > 20.0 * (ratio - 1.0)
+
+
+def test_forward_derivative_through_a_reel_out_matches_finite_differences():
+    """d(hub spin at 3 s) / d(hub gain) through a reel-out, forward mode, against central differences.
+
+    The reeled elements have both nodes at the anchor, where ``|d|`` has an
+    infinite slope; taken plainly, its ``0 * inf`` made every derivative of a
+    deploying run NaN. 3 s of the reel-out (one segment, rtol 1e-10):
+    differences at h = 1e-3 agree with h = 1e-2 to 3e-7 relative, so 1e-5.
+    """
+    cfg = _config(**{"deployment.start": 0.5, "output.duration": 3.0, "output.save_interval": 1.0,
+                     "control.mode": "hub", "control.desired_spin_rate": 0.05, "control.gain_hub": 1.0,
+                     "control.max_torque": 100.0, "solver.rtol": 1e-10, "solver.atol": 1e-10})
+    f = es.observables_fn(cfg, wrt=["control.gain_hub"], adjoint="forward")
+    loss = jax.jit(lambda v: f(v)["hub_spin_rate"][-1])
+    v0 = f.values0
+    derivative = float(jax.jacfwd(loss)(v0)["control.gain_hub"])
+    h = 1e-3
+    plus, minus = (float(loss({"control.gain_hub": v0["control.gain_hub"] + s})) for s in (h, -h))
+    assert np.isfinite(derivative)
+    assert abs(derivative - (plus - minus) / (2 * h)) < 1e-5 * abs(derivative)
