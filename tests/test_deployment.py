@@ -3,6 +3,8 @@
 One small deploying sail (4 tethers of capacity 3 elements, 100 m -> 300 m at
 1 m/s, aux ring of 2 elements, gravity and thrust off, no control) compiled
 once. Reel-out starts at 5 s, releases one node at 105 s and ends at 205 s.
+Two tests build variants of their own (unequal aux elements with control;
+a forward-mode derivative).
 """
 
 import jax
@@ -174,9 +176,9 @@ def test_the_settled_sail_is_the_deployed_one():
 
     Three aux elements, so that the reel-out leaves them unequal (its end
     elements grew, the middle one did not): the settled sail keeps those
-    lengths, and its one-product ``M^-1`` gives the deploying sail's
-    accelerations (two products, at the same masses) and observables to
-    round-off, 1e-12 of each one's largest entry.
+    lengths and masses, and its standing code gives the deploying code's
+    accelerations and observables to round-off, 1e-12 of each one's
+    largest entry.
     """
     built = model_from_config(_config(**{"aux_tether.elements": 3, "control.mode": "hub+remote"}))
     structure, params = built.structure, built.params
