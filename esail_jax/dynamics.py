@@ -223,7 +223,7 @@ def evaluate(t, state, system):
         tau_n = jnp.zeros(3)
         if s.nutation_damping:  # a torque against the hub's angular velocity across its axis
             w_perp = omega - (omega @ x_b) * x_b
-            rate = jnp.sqrt(jnp.where(w_perp @ w_perp > 0, w_perp @ w_perp, 1.0)) * (w_perp @ w_perp > 0)
+            rate = tether.length(w_perp)
             size = saturate(p.gain_nutation * rate, p.max_nutation_torque, s.smooth_saturation)
             tau_n = -size * _unit(w_perp)
             f_hub = f_hub + hub.torque_force(tau_n, ph)

@@ -377,12 +377,9 @@ def _mode_weights(system):
     return -system.tau * lam / (1.0 + system.tau * lam)
 
 
-def _moving_part(system, x):
-    """``x V_r diag(w) V_r^T`` (k, n) for ``x`` (k, n): what ``M(t)^-1`` adds to ``M0^-1``, or None when nothing moves."""
-    modes = system.mass_modes
-    if modes.shape[1] == 0:
-        return None
-    return ((x @ modes) * _mode_weights(system)) @ modes.T
+def _moving_part(system, projected):
+    """``projected diag(w) V_r^T`` (k, n) for ``projected = x V_r`` (k, r): what ``x M(t)^-1`` adds to ``x M0^-1``."""
+    return (projected * _mode_weights(system)) @ system.mass_modes.T
 
 
 def split_solve(system, f):
@@ -394,9 +391,8 @@ def split_solve(system, f):
     dense product and two thin ones.
     """
     part = f @ system.mass_inv
-    moving = _moving_part(system, f)
-    if moving is not None:
-        part = part + moving
+    if system.mass_modes.shape[1]:  # a standing sail has none
+        part = part + _moving_part(system, f @ system.mass_modes)
     return part, part[:, :4]
 
 
@@ -408,10 +404,9 @@ def finish_solve(system, part, g=None):
 def hub_rows(system):
     """The hub rows (4, n) 1/kg of ``M^-1`` (at ``system.tau`` for a deploying sail)."""
     rows = system.mass_inv[:4]
-    modes = system.mass_modes
-    if modes.shape[1] == 0:
-        return rows
-    return rows + (modes[:4] * _mode_weights(system)) @ modes.T
+    if system.mass_modes.shape[1]:
+        rows = rows + _moving_part(system, system.mass_modes[:4])
+    return rows
 
 
 def hub_block(system):
