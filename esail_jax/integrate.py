@@ -58,7 +58,10 @@ class SolverOptions:
 
 
 def _float64(x):
-    return jnp.asarray(x, jnp.float64)
+    """A float64 leaf, numpy on the host (as ``system.Params``' fields)."""
+    if isinstance(x, jax.Array):
+        return jnp.asarray(x, jnp.float64)
+    return np.asarray(x, np.float64)
 
 
 class Controls(eqx.Module):

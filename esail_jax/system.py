@@ -23,6 +23,7 @@ import dataclasses
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from . import config, hub, precision, tether  # noqa: F401  (precision: float64 on)
 from .smallops import small_matmul
@@ -58,7 +59,15 @@ class Structure:
 
 
 def _array(x):
-    return jnp.asarray(x, dtype=jnp.float64)
+    """A float64 leaf: a numpy array when built on the host from numbers, else a JAX array.
+
+    A JAX array per field would cost a device dispatch each (~0.1 ms; a
+    sweep plans ~50 fields per member); jit takes numpy leaves as it takes
+    JAX arrays (the same abstract values, so no retrace).
+    """
+    if isinstance(x, jax.Array):  # a device array or a tracer
+        return jnp.asarray(x, dtype=jnp.float64)
+    return np.asarray(x, dtype=np.float64)
 
 
 _DEFAULTS = config.param_values(config.default_config())
