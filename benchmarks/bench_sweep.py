@@ -6,7 +6,9 @@ For batch sizes 1, 8, 64, 256 (``--batches``) it measures, on one device:
 compile time of the block solve, run time (median of ``--repeats`` after a
 warm-up), members per second, simulated seconds per wall second per member,
 and the per-member cost relative to one single run (``es.solve``, the same
-config, its own compile and median). Mode ``shared`` (default) folds the
+config, its own compile and median). ``--cpu-cores N`` splits the CPU into
+N devices and runs each batch as N blocks at once (``esail sweep
+--cpu-cores``); the single run still uses one core. Mode ``shared`` (default) folds the
 batch into the state with one step size; ``--mode independent`` measures
 ``jax.vmap`` of the single-run solve instead.
 
@@ -17,6 +19,7 @@ Prints a table and writes it to ``results/bench_sweep.txt`` (or ``--out``).
 """
 
 import argparse
+import functools
 import os
 import platform
 import statistics
@@ -62,14 +65,27 @@ def single(cfg, repeats):
 
 
 def batch(cfg, size, mode, repeats):
+    """One block of ``size`` members on one device, or ``size / devices`` members on each device at once."""
     angles = list(np.linspace(0.0, 45.0, size))
     plan = sw.plan_sweep(cfg, {"attitude.sail_angle_deg": angles}, mode=mode)
     ts = jnp.asarray(plan.ts)
-    args = (plan.structure, plan.options, mode, plan.params, plan.controls, ts)
-    t0 = time.perf_counter()
-    compiled = sw.solve_block.lower(*args).compile()
-    compile_s = time.perf_counter() - t0
-    run, out = median_time(lambda: compiled(*args[3:]), repeats)
+    devices = jax.local_devices()
+    if len(devices) == 1:
+        args = (plan.structure, plan.options, mode, plan.params, plan.controls, ts)
+        t0 = time.perf_counter()
+        compiled = sw.solve_block.lower(*args).compile()
+        compile_s = time.perf_counter() - t0
+        run, out = median_time(lambda: compiled(*args[3:]), repeats)
+    else:
+        if size % len(devices):
+            raise SystemExit(f"batch {size} does not split over {len(devices)} devices")
+        fn = functools.partial(sw.run_chunk, plan.structure, plan.options, mode, plan.params, plan.controls, ts,
+                               size // len(devices))
+        t0 = time.perf_counter()
+        fn()
+        first = time.perf_counter() - t0
+        run, out = median_time(fn, repeats)
+        compile_s = first - run  # the first call's compile (run_chunk compiles on first use)
     codes = np.asarray(out.code)
     return compile_s, run, int(np.max(np.asarray(out.steps))), int(np.sum(codes == 0))
 
@@ -82,8 +98,13 @@ def main():
     parser.add_argument("--fixed", action="store_true", help="fixed steps of 0.01 s instead of adaptive")
     parser.add_argument("--method", default="dopri8", help="solver.method of every run")
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--cpu-cores", type=int, default=1,
+                        help="split the CPU into this many devices; each batch runs as that many blocks at once "
+                             "(the single run still uses one)")
     parser.add_argument("--out", default=os.path.join("results", "bench_sweep.txt"))
     args = parser.parse_args()
+    if args.cpu_cores > 1:
+        sw.use_cpu_cores(args.cpu_cores)
 
     cfg = small_sail(args.duration, args.fixed, args.method)
     device = jax.devices()[0]
@@ -91,7 +112,8 @@ def main():
         f"esail_jax sweep benchmark: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
         f"device {device.platform}:{device.device_kind}, jax {jax.__version__}",
         f"small sail 4 x 4 elements, 1 km, aux ring, {args.method} {'fixed 0.01 s' if args.fixed else 'adaptive 1e-8'}, "
-        f"{args.duration:g} s simulated; mode {args.mode}; medians of {args.repeats}",
+        f"{args.duration:g} s simulated; mode {args.mode}; medians of {args.repeats}; "
+        f"each batch over {len(jax.local_devices())} device(s)",
         "",
     ]
     c1, r1, steps1 = single(cfg, args.repeats)

@@ -150,6 +150,17 @@ def _finish_run(ds, out: Path, ckpt: str) -> int:
     return EXIT_OK
 
 
+def _split_cpu(text: str) -> None:
+    """``--cpu-cores N|all``: the CPU as that many JAX devices (before anything starts JAX)."""
+    from esail_jax.sweep import use_cpu_cores
+
+    try:
+        count = None if text == "all" else int(text)
+    except ValueError:
+        raise UsageError(f"--cpu-cores {text!r}: expected a whole number >= 1 or 'all'") from None
+    use_cpu_cores(count)  # ConfigError (exit 2) below 1, or once JAX has started
+
+
 def _cmd_sweep(args: argparse.Namespace) -> int:
     """Run a batch of configs varying some keys (one compile) and write them as one NetCDF file."""
     from esail_jax.config import parse_override
@@ -160,6 +171,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         raise UsageError("-o/--output OUT.nc is required")
     if args.chunk_size is not None and args.chunk_size < 1:
         raise UsageError(f"--chunk-size = {args.chunk_size}: must be >= 1")
+    if args.cpu_cores is not None:
+        _split_cpu(args.cpu_cores)
     cfg = _resolve_config(args.config, args.set)
     vary: dict[str, list] = {}
     for text in args.vary:
@@ -402,6 +415,9 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--zip", action="store_true", help="pair the --vary lists element by element")
     sweep.add_argument("--chunk-size", type=int, metavar="N", help="members integrated together on one device")
     sweep.add_argument("--cluster", metavar="ADDRESS", help="Dask scheduler address (pip install 'esail_jax[cluster]')")
+    sweep.add_argument("--cpu-cores", metavar="N|all",
+                       help="split the CPU into N devices (all: every core this process may use) and run a block on "
+                            "each at once (default: one device; no effect on GPUs)")
     sweep.add_argument("--mode", choices=("shared", "independent"), default="shared",
                        help="one step size per chunk (fast, default) or per member")
     sweep.add_argument("-o", "--output", metavar="OUT.nc", help="NetCDF output file (required)")

@@ -51,6 +51,7 @@ import functools
 import itertools
 import json
 import math
+import os
 import time
 from collections.abc import Mapping, Sequence
 
@@ -73,7 +74,8 @@ from .variables import DESCRIPTIONS, DIMS, UNITS
 from .watch import Watch, signals_caught, stop_requested
 from ._callable import make_callable
 
-__all__ = ["STATUS", "STRUCTURAL_KEYS", "BlockResult", "SweepPlan", "plan_sweep", "solve_block", "sweep"]
+__all__ = ["STATUS", "STRUCTURAL_KEYS", "BlockResult", "SweepPlan", "plan_sweep", "solve_block", "sweep",
+           "use_cpu_cores"]
 
 MODES = ("shared", "independent")
 
@@ -377,11 +379,78 @@ def solve_block(structure, options, mode, params, controls, ts):
     return _block(structure, options, mode, params, controls, ts)
 
 
+def usable_cores() -> int:
+    """The CPU cores this process may run on (its affinity mask; all of them where there is none)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+def use_cpu_cores(count: int | None = None) -> int:
+    """Split the host CPU into ``count`` JAX devices, so that a sweep runs ``count`` blocks at once.
+
+    XLA runs a block's small operations on one core, and a sweep runs one
+    block per device at a time, so on a CPU the cores only share a sweep's
+    work as separate devices (the 64-member example of docs/performance.md:
+    1.45x faster on two cores). Call it before JAX has run anything (right
+    after ``import esail_jax``); it has no effect on GPU or TPU devices.
+    A sweep's numbers depend on its blocks only, not on how many run at once.
+
+    Arguments:
+        count: devices, >= 1 (default: :func:`usable_cores`).
+
+    Returns:
+        The number of CPU devices set.
+
+    Raises:
+        ConfigError: ``count`` below 1, or JAX has already started its CPU
+            backend (the count can no longer change in this process).
+    """
+    count = usable_cores() if count is None else int(count)
+    if count < 1:
+        raise ConfigError(f"cpu cores = {count}: must be >= 1")
+    try:
+        jax.config.update("jax_num_cpu_devices", count)
+    except RuntimeError:
+        raise ConfigError(
+            f"cpu cores = {count}: JAX has already started in this process, so its CPU devices are fixed "
+            f"({len(jax.devices('cpu'))}); split the CPU before running anything, right after import"
+        ) from None
+    return count
+
+
+def _same_shapes(x, y) -> bool:
+    """Whether two pytrees have the same structure, shapes and dtypes (their shardings aside)."""
+    (lx, tx), (ly, ty) = (jax.tree.flatten(jax.eval_shape(lambda: t)) for t in (x, y))
+    return tx == ty and all(a.shape == b.shape and a.dtype == b.dtype for a, b in zip(lx, ly))
+
+
+@functools.cache
+def _lineax_inside_shard_map() -> None:
+    """Let lineax's linear solves run inside ``shard_map``: the equilibrium start's root find uses them.
+
+    Inside ``shard_map`` JAX gives some abstract values the manual mesh's
+    sharding and leaves it off others, and lineax's check that a vector has
+    its operator's structure (``structure_equal``, which compares shardings
+    too) then refuses a vector of the right shape and dtype: "pytree does not
+    match out_structure", so a sweep of equilibrium starts failed on more than
+    one device (an open lineax bug report, "Issue with shard_map"). The check
+    of lineax's solver module is replaced by one of structure, shapes and
+    dtypes; it still refuses every mismatch that check was written for.
+    """
+    import lineax._solver.misc as solver_misc
+
+    if hasattr(solver_misc, "structure_equal"):
+        solver_misc.structure_equal = _same_shapes
+
+
 @functools.cache
 def _sharded(structure, options, mode, devices):
     """``solve_block`` over ``len(devices)`` blocks at once, one block per device (``shard_map``)."""
     from jax.sharding import AxisType, PartitionSpec
 
+    _lineax_inside_shard_map()
     mesh = jax.make_mesh((len(devices),), ("sweep",), axis_types=(AxisType.Auto,), devices=devices)
     spec = PartitionSpec("sweep")
     fn = _shard_map(

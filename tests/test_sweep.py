@@ -267,6 +267,47 @@ def test_four_devices_equal_one(result, tmp_path):
         assert list(multi.status.values) == ["ok"] * 6
 
 
+_EQUILIBRIUM = textwrap.dedent("""
+    import sys
+    import jax
+    import numpy as np
+    import esail_jax as es
+    import esail_jax.sweep as sw
+    assert sw.use_cpu_cores(2) == 2
+    two = jax.local_devices()
+    assert len(two) == 2, two
+    cfg = es.default_config().replace(**{base!r})
+    vary = {{"attitude.sail_angle_deg": [0.0, 20.0, 30.0, 40.0]}}
+    shared = sw.sweep(cfg, vary, chunk_size=2)
+    independent = sw.sweep(cfg, vary, chunk_size=2, mode="independent")
+    for ds in (shared, independent):
+        assert list(ds.status.values) == ["ok"] * 4, ds.status.values
+        assert ds.attrs["devices"] == 2
+    for name in {smooth!r}:
+        if name == "tension_main":
+            continue  # EA x strain: positions that agree to the tolerance give tensions that agree to ~1e-3
+        b = independent[name].values
+        np.testing.assert_allclose(shared[name].values, b, rtol=0, atol=1e-5 * np.max(np.abs(b)), err_msg=name)
+    assert np.ptp(shared["thrust_b"].values[:, -1, 0]) > 1e-6  # the members are different runs
+""")
+
+
+@pytest.mark.slow
+def test_equilibrium_starts_on_two_devices():
+    """The spinning equilibrium's root find (optimistix, lineax) inside ``shard_map``, both modes:
+    it failed with lineax's "pytree does not match out_structure" on more than one device, so a
+    multi-device sweep of the default start did not run. The CPU is split by ``use_cpu_cores(2)``.
+    On two devices the shared block's members
+    must agree with the independent mode's to 1e-5 of each variable's maximum: the two take
+    different steps (as test_member_matches_single_run)."""
+    env = dict(os.environ, JAX_PLATFORMS="cpu")
+    base = dict(BASE, **{"initial.state": "equilibrium"})
+    script = _EQUILIBRIUM.format(base=base, smooth=SMOOTH)
+    proc = subprocess.run([sys.executable, "-c", script], env=env, cwd=REPO,
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+
+
 @pytest.mark.slow
 def test_local_dask_cluster_equals_in_process(result, cfg):
     """Two worker processes (LocalCluster, processes=True) run the blocks; results assembled in order.
@@ -321,6 +362,20 @@ def test_cli_bad_vary_exits_2_naming_the_key(base_toml, tmp_path, capsys, no_com
         args += ["--vary", v]
     _user_error(capsys, main(args), *fragments)
     assert not (tmp_path / "o.nc").exists()
+
+
+@pytest.mark.parametrize("cores, fragments", [
+    ("two", ("--cpu-cores", "'two'", "whole number")),
+    ("0", ("cpu cores = 0", ">= 1")),
+    ("2", ("cpu cores = 2", "already started", "before running anything")),  # this process has run JAX
+])
+def test_cli_cpu_cores_refused_with_reason(base_toml, tmp_path, capsys, no_compile, cores, fragments):
+    """Bad counts, and any count once JAX has started (jax.devices() starts it here: the count must
+    never change under the tests that follow in this process)."""
+    jax.devices()
+    args = ["sweep", str(base_toml), "--vary", "hub.spin_rate=0.004,0.005", "--cpu-cores", cores,
+            "-o", str(tmp_path / "o.nc")]
+    _user_error(capsys, main(args), *fragments)
 
 
 def test_cli_needs_vary_and_output(base_toml, tmp_path, capsys, no_compile):
