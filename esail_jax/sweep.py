@@ -5,7 +5,7 @@ member (:func:`plan_sweep`; nothing is compiled until every member's Config
 has passed the config's own checks), one jitted batch layer
 (:func:`solve_block`, lifted over the local devices with ``shard_map``), and
 the packaging of all members into one ``xarray.Dataset`` with a ``sweep``
-dimension.
+dimension. On a CPU, :func:`use_cpu_cores` makes each core a device.
 
 Batching. Members are grouped into *blocks* of ``chunk_size``; a block is
 integrated on one device in one diffrax solve. Two modes:
@@ -392,8 +392,9 @@ def use_cpu_cores(count: int | None = None) -> int:
 
     XLA runs a block's small operations on one core, and a sweep runs one
     block per device at a time, so on a CPU the cores only share a sweep's
-    work as separate devices (the 64-member example of docs/performance.md:
-    1.45x faster on two cores). Call it before JAX has run anything (right
+    work as separate devices (64 members of docs/performance.md's small sail
+    as two blocks of 32 on two cores: 1.7-1.9x faster than one block of 64
+    on one device). Call it before JAX has run anything (right
     after ``import esail_jax``); it has no effect on GPU or TPU devices.
     A sweep's numbers depend on its blocks only, not on how many run at once.
 
