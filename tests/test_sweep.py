@@ -268,42 +268,33 @@ def test_four_devices_equal_one(result, tmp_path):
 
 
 _EQUILIBRIUM = textwrap.dedent("""
-    import sys
     import jax
     import numpy as np
     import esail_jax as es
     import esail_jax.sweep as sw
     assert sw.use_cpu_cores(2) == 2
-    two = jax.local_devices()
-    assert len(two) == 2, two
+    assert len(jax.local_devices()) == 2, jax.local_devices()
     cfg = es.default_config().replace(**{base!r})
-    vary = {{"attitude.sail_angle_deg": [0.0, 20.0, 30.0, 40.0]}}
-    shared = sw.sweep(cfg, vary, chunk_size=2)
-    independent = sw.sweep(cfg, vary, chunk_size=2, mode="independent")
-    for ds in (shared, independent):
-        assert list(ds.status.values) == ["ok"] * 4, ds.status.values
-        assert ds.attrs["devices"] == 2
-    for name in {smooth!r}:
-        if name == "tension_main":
-            continue  # EA x strain: positions that agree to the tolerance give tensions that agree to ~1e-3
-        b = independent[name].values
-        np.testing.assert_allclose(shared[name].values, b, rtol=0, atol=1e-5 * np.max(np.abs(b)), err_msg=name)
-    assert np.ptp(shared["thrust_b"].values[:, -1, 0]) > 1e-6  # the members are different runs
+    ds = sw.sweep(cfg, {{"attitude.sail_angle_deg": [0.0, 20.0, 30.0, 40.0]}}, chunk_size=2)
+    assert ds.attrs["devices"] == 2
+    assert list(ds.status.values) == ["ok"] * 4, ds.status.values
+    start = ds["tension_main"].values[:, 0]
+    assert np.all(start > 1e-6), start  # stretched: the root find ran (an unstretched start has none)
+    assert np.ptp(ds["thrust_b"].values[:, -1, 0]) > 1e-6  # it enters the run: the members differ
 """)
 
 
 @pytest.mark.slow
 def test_equilibrium_starts_on_two_devices():
-    """The spinning equilibrium's root find (optimistix, lineax) inside ``shard_map``, both modes:
-    it failed with lineax's "pytree does not match out_structure" on more than one device, so a
-    multi-device sweep of the default start did not run. The CPU is split by ``use_cpu_cores(2)``.
-    On two devices the shared block's members
-    must agree with the independent mode's to 1e-5 of each variable's maximum: the two take
-    different steps (as test_member_matches_single_run)."""
+    """The spinning equilibrium's root find (optimistix, lineax) inside ``shard_map``: it failed with
+    lineax's "pytree does not match out_structure" on more than one device, so a multi-device sweep
+    of the default start did not run (in either mode: both start the same way). The CPU is split by
+    ``use_cpu_cores(2)``. Every member must end ``ok`` from a stretched start (root tensions of
+    2.3e-3 N; an unstretched start has none); that sharded blocks give the one-device numbers is
+    test_four_devices_equal_one's."""
     env = dict(os.environ, JAX_PLATFORMS="cpu")
     base = dict(BASE, **{"initial.state": "equilibrium"})
-    script = _EQUILIBRIUM.format(base=base, smooth=SMOOTH)
-    proc = subprocess.run([sys.executable, "-c", script], env=env, cwd=REPO,
+    proc = subprocess.run([sys.executable, "-c", _EQUILIBRIUM.format(base=base)], env=env, cwd=REPO,
                           capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
 
