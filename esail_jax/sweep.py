@@ -390,9 +390,10 @@ def usable_cores() -> int:
 def use_cpu_cores(count: int | None = None) -> int:
     """Split the host CPU into ``count`` JAX devices, so that a sweep runs ``count`` blocks at once.
 
-    XLA runs a block's small operations on one core, and a sweep runs one
-    block per device at a time, so on a CPU the cores only share a sweep's
-    work as separate devices (64 members of docs/performance.md's small sail
+    XLA:CPU runs most of a block's operations on one core (only the larger
+    fused ones spread over threads), and a sweep runs one block per device
+    at a time, so on a CPU the cores share a sweep's work fully only as
+    separate devices (64 members of docs/performance.md's small sail
     as two blocks of 32 on two cores: 1.7-1.9x faster than one block of 64
     on one device). Call it before JAX has run anything (right
     after ``import esail_jax``); it has no effect on GPU or TPU devices.
