@@ -384,15 +384,20 @@ def test_spinning_sail_inertia_against_the_flat_budget(monkeypatch):
     assert ringed - 1.0 > 20.0 * (ratio - 1.0)
 
 
-def test_forward_derivative_through_a_reel_out_matches_finite_differences():
-    """d(hub spin at 3 s) / d(hub gain) through a reel-out, forward mode, against central differences.
+def test_forward_derivative_through_a_reel_out_and_its_stop_matches_finite_differences():
+    """d(hub spin at 8 s) / d(hub gain) through a reel-out, the reels' stop and the settled sail,
+    forward mode, against central differences.
 
-    The reeled elements have both nodes at the anchor, where ``|d|`` has an
+    100 -> 160 m at 10 m/s from 0.5 s: two of the three elements on the reel
+    at first, one released at 1.17 s, the last at the reels' stop (6.5 s),
+    then 1.5 s of the settled sail (its own solve). The
+    reeled elements have both nodes at the anchor, where ``|d|`` has an
     infinite slope; taken plainly, its ``0 * inf`` made every derivative of a
-    deploying run NaN. 3 s of the reel-out (one segment, rtol 1e-10):
-    differences at h = 1e-3 agree with h = 1e-2 to 3e-7 relative, so 1e-5.
+    deploying run NaN. rtol 1e-10: measured 7e-8 relative against the
+    differences at h = 1e-3 (which agree with h = 1e-2 to 1.7e-6), so 1e-5.
     """
-    cfg = _config(**{"deployment.start": 0.5, "output.duration": 3.0, "output.save_interval": 1.0,
+    cfg = _config(**{"deployment.start": 0.5, "deployment.final_length": 160.0, "deployment.speed": 10.0,
+                     "output.duration": 8.0, "output.save_interval": 1.0,
                      "control.mode": "hub", "control.desired_spin_rate": 0.05, "control.gain_hub": 1.0,
                      "control.max_torque": 100.0, "solver.rtol": 1e-10, "solver.atol": 1e-10})
     f = es.observables_fn(cfg, wrt=["control.gain_hub"], adjoint="forward")
