@@ -542,21 +542,20 @@ def assemble(structure, params, segment=None):
     eye = jnp.eye(n)
     mass = mass_action(eye, parts)
     mass = 0.5 * (mass + mass.T)
+    chol = jnp.linalg.cholesky(mass)
+    mass_inv = jax.scipy.linalg.cho_solve((chol, True), eye)
+    mass_inv = 0.5 * (mass_inv + mass_inv.T)
     if s.deployment:
         rate = mass_action(eye, rate_parts, hub_mass=0.0, dummy=False)
         rate = 0.5 * (rate + rate.T)
-        chol = jnp.linalg.cholesky(mass)
         half = jax.scipy.linalg.solve_triangular(chol, rate, lower=True)
         reduced = jax.scipy.linalg.solve_triangular(chol, half.T, lower=True)
         rates, vecs = jnp.linalg.eigh(0.5 * (reduced + reduced.T))
         basis = jax.scipy.linalg.solve_triangular(chol.T, vecs, lower=False)  # V, V^T M0 V = I
         keep = jnp.argsort(-jnp.abs(rates))[: mode_count(s)]  # the others are zero to round-off
         modes, mass_rates = basis[:, keep], rates[keep]
-        mass_inv = jax.scipy.linalg.cho_solve((chol, True), eye)
     else:
-        mass_inv = jax.scipy.linalg.cho_solve(jax.scipy.linalg.cho_factor(mass), eye)
         modes, mass_rates = jnp.zeros((n, 0)), jnp.zeros(0)
-    mass_inv = 0.5 * (mass_inv + mass_inv.T)
     return System(
         structure=s,
         params=p,
