@@ -26,7 +26,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.experimental import io_callback
 
-from . import rk4, rosenbrock, watch
+from . import precision, rk4, rosenbrock, watch
 from .config import SOLVER_CLASSES
 from .dynamics import State, project, taut, vector_field
 from .observables import observe
@@ -57,21 +57,14 @@ class SolverOptions:
     count_slack: bool = False  # count the elements' slack/taut transitions (Solution.crossings)
 
 
-def _float64(x):
-    """A float64 leaf, numpy on the host (as ``system.Params``' fields)."""
-    if isinstance(x, jax.Array):
-        return jnp.asarray(x, jnp.float64)
-    return np.asarray(x, np.float64)
-
-
 class Controls(eqx.Module):
     """Traced integrator numbers: the time span ``[start, duration]`` (s), first step (s) and tolerances."""
 
-    duration: jax.Array = eqx.field(converter=_float64)
-    dt0: jax.Array = eqx.field(converter=_float64)
-    rtol: jax.Array = eqx.field(converter=_float64)
-    atol: jax.Array = eqx.field(converter=_float64)
-    start: jax.Array = eqx.field(default=0.0, converter=_float64)
+    duration: jax.Array = eqx.field(converter=precision.float64)
+    dt0: jax.Array = eqx.field(converter=precision.float64)
+    rtol: jax.Array = eqx.field(converter=precision.float64)
+    atol: jax.Array = eqx.field(converter=precision.float64)
+    start: jax.Array = eqx.field(default=0.0, converter=precision.float64)
 
 
 class Solution(eqx.Module):

@@ -12,6 +12,8 @@ The same import turns on the persistent compilation cache
 """
 
 import jax
+import jax.numpy as jnp
+import numpy as np
 
 from . import compilation
 
@@ -27,3 +29,15 @@ def require():
             "jax.config.update('jax_enable_x64', False) after importing esail_jax); "
             "turn it back on with jax.config.update('jax_enable_x64', True)"
         )
+
+
+def float64(x):
+    """A float64 leaf for a parameter field: numpy when built on the host from numbers, else a JAX array.
+
+    A JAX array per field would cost a device dispatch each (~0.1 ms; a
+    sweep plans ~50 fields per member); jit takes numpy leaves as it takes
+    JAX arrays (the same abstract values, so no retrace).
+    """
+    if isinstance(x, jax.Array):  # a device array or a tracer
+        return jnp.asarray(x, dtype=jnp.float64)
+    return np.asarray(x, dtype=np.float64)

@@ -23,9 +23,8 @@ import dataclasses
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-import numpy as np
 
-from . import config, hub, precision, tether  # noqa: F401  (precision: float64 on)
+from . import config, hub, precision, tether
 from .smallops import small_matmul
 
 
@@ -58,24 +57,12 @@ class Structure:
         return 4 + self.count * self.main_elements + self.aux_count * (self.aux_elements - 1)
 
 
-def _array(x):
-    """A float64 leaf: a numpy array when built on the host from numbers, else a JAX array.
-
-    A JAX array per field would cost a device dispatch each (~0.1 ms; a
-    sweep plans ~50 fields per member); jit takes numpy leaves as it takes
-    JAX arrays (the same abstract values, so no retrace).
-    """
-    if isinstance(x, jax.Array):  # a device array or a tracer
-        return jnp.asarray(x, dtype=jnp.float64)
-    return np.asarray(x, dtype=np.float64)
-
-
 _DEFAULTS = config.param_values(config.default_config())
 
 
 def _param(field):
     """A Params field: a float64 array leaf whose default is the default config's value."""
-    return eqx.field(converter=_array, default=_DEFAULTS[field])
+    return eqx.field(converter=precision.float64, default=_DEFAULTS[field])
 
 
 class Params(eqx.Module):
@@ -135,8 +122,8 @@ class Params(eqx.Module):
     wind_temperature_sigma: jax.Array = _param("wind_temperature_sigma")
     wind_angle: jax.Array = _param("wind_angle")
     # the wind table (esail_jax.solar_wind.table): times (k,) s and values (k, 3)
-    wind_times: jax.Array = eqx.field(converter=_array, default=(0.0, 1.0))
-    wind_values: jax.Array = eqx.field(converter=_array, default=((0.0, 0.0, 0.0), (0.0, 0.0, 0.0)))
+    wind_times: jax.Array = eqx.field(converter=precision.float64, default=(0.0, 1.0))
+    wind_values: jax.Array = eqx.field(converter=precision.float64, default=((0.0, 0.0, 0.0), (0.0, 0.0, 0.0)))
 
 
 class System(eqx.Module):
