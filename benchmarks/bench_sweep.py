@@ -71,11 +71,14 @@ def batch(cfg, size, mode, repeats):
     ts = jnp.asarray(plan.ts)
     devices = jax.local_devices()
     if len(devices) == 1:
-        args = (plan.structure, plan.options, mode, plan.params, plan.controls, ts)
+        starts = sw.block_starts(plan.structure, plan.options, plan.params, plan.controls)
+        args = (plan.structure, plan.options, mode, plan.params, plan.controls, ts, starts)
         t0 = time.perf_counter()
         compiled = sw.solve_block.lower(*args).compile()
         compile_s = time.perf_counter() - t0
-        run, out = median_time(lambda: compiled(*args[3:]), repeats)
+        run, out = median_time(  # the members' starts included, as in a sweep
+            lambda: compiled(*args[3:6], sw.block_starts(plan.structure, plan.options, plan.params, plan.controls)),
+            repeats)
     else:
         if size % len(devices):
             raise SystemExit(f"batch {size} does not split over {len(devices)} devices")

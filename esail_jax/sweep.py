@@ -61,14 +61,14 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import config as config_mod
-from . import initial, precision, rosenbrock, stiffness
+from . import precision, rosenbrock, stiffness
 from .config import STRUCTURAL_KEYS, Config, ConfigError
 from .dynamics import project, vector_field
 from .failures import FailureMonitor, settle
 from .integrate import STATUS, Controls, integrate, jump_times, outcome
 from .model import Model, model_from_config
 from .observables import observe
-from .simulate import solve
+from .simulate import solve, start
 from .system import Params, assemble
 from .variables import DESCRIPTIONS, DIMS, UNITS
 from .watch import Watch, signals_caught, stop_requested
@@ -330,12 +330,11 @@ def _observe_block(t, y, args):
     return jax.vmap(lambda state, system: observe(t, project(state, system, t), system))(y[0], args[0])
 
 
-def _block_shared(structure, options, params, controls, ts):
-    # Assembly and the initial state run member by member (lax.map): vmapped, the
-    # mass-matrix factorisation becomes XLA's batched triangular solve, ~10x
-    # slower per member on a CPU than the unbatched one.
+def _block_shared(structure, options, params, controls, ts, state0):
+    # Assembly runs member by member (lax.map): vmapped, the mass-matrix
+    # factorisation becomes XLA's batched triangular solve, ~10x slower per
+    # member on a CPU than the unbatched one.
     systems = jax.lax.map(lambda p: assemble(structure, p), params)
-    state0 = jax.lax.map(lambda s: initial.start(s, options.initial_state), systems)
     size = jax.tree.leaves(params)[0].shape[0]
     shared = jax.tree.map(lambda x: x[0], controls)  # the members share duration, dt0 and tolerances
     duration = shared.duration
@@ -354,29 +353,44 @@ def _block_shared(structure, options, params, controls, ts):
     return BlockResult(obs, t_end, code, steps)
 
 
-def _block_independent(structure, options, params, controls, ts):
-    def member(p, c):
-        return solve(Model(structure=structure, options=options, params=p, controls=c, ts=ts))
+def _block_independent(structure, options, params, controls, ts, state0):
+    def member(p, c, y0):
+        return solve(Model(structure=structure, options=options, params=p, controls=c, ts=ts), y0)
 
-    sol = jax.vmap(member)(params, controls)
+    sol = jax.vmap(member)(params, controls, state0)
     return BlockResult(sol.observables, sol.t_end, outcome(sol.result), sol.stats["num_steps"])
 
 
-def _block(structure, options, mode, params, controls, ts):
+def _block(structure, options, mode, params, controls, ts, state0):
     if mode == "shared":
-        return _block_shared(structure, options, params, controls, ts)
-    return _block_independent(structure, options, params, controls, ts)
+        return _block_shared(structure, options, params, controls, ts, state0)
+    return _block_independent(structure, options, params, controls, ts, state0)
+
+
+@functools.partial(jax.jit, static_argnums=(0, 1))
+def block_starts(structure, options, params, controls):
+    """Every member's initial :class:`~esail_jax.dynamics.State` (leaves ``(B, 3, n)``), as a single run's.
+
+    Member by member (``lax.map``), in a program of its own, so that a
+    block's equilibrium starts (root finds with lineax's linear solves) run
+    outside ``shard_map``, where lineax refuses vectors whose abstract
+    sharding differs from its operator's, and so that one device and
+    several start every block alike.
+    """
+    ts = jnp.zeros(1)
+    return jax.lax.map(lambda pc: start(Model(structure=structure, options=options, params=pc[0],
+                                              controls=pc[1], ts=ts)), (params, controls))
 
 
 @functools.partial(jax.jit, static_argnums=(0, 1, 2))
-def solve_block(structure, options, mode, params, controls, ts):
-    """Integrate one block of members on one device.
+def solve_block(structure, options, mode, params, controls, ts, state0):
+    """Integrate one block of members on one device from ``state0`` (:func:`block_starts`).
 
     ``params`` and ``controls`` are stacked (every leaf ``(B,)``), ``ts`` the
     saved times. Returns a :class:`BlockResult`.
     One compile per (structure, options, mode, B).
     """
-    return _block(structure, options, mode, params, controls, ts)
+    return _block(structure, options, mode, params, controls, ts, state0)
 
 
 def usable_cores() -> int:
@@ -422,42 +436,16 @@ def use_cpu_cores(count: int | None = None) -> int:
     return count
 
 
-def _same_shapes(x, y) -> bool:
-    """Whether two pytrees have the same structure, shapes and dtypes (their shardings aside)."""
-    (lx, tx), (ly, ty) = (jax.tree.flatten(jax.eval_shape(lambda: t)) for t in (x, y))
-    return tx == ty and all(a.shape == b.shape and a.dtype == b.dtype for a, b in zip(lx, ly))
-
-
-@functools.cache
-def _lineax_inside_shard_map() -> None:
-    """Let lineax's linear solves run inside ``shard_map``: the equilibrium start's root find uses them.
-
-    Inside ``shard_map`` JAX gives some abstract values the manual mesh's
-    sharding and leaves it off others, and lineax's check that a vector has
-    its operator's structure (``structure_equal``, which compares shardings
-    too) then refuses a vector of the right shape and dtype: "pytree does not
-    match out_structure", so a sweep of equilibrium starts failed on more than
-    one device (an open lineax bug report, "Issue with shard_map"). The check
-    of lineax's solver module is replaced by one of structure, shapes and
-    dtypes; it still refuses every mismatch that check was written for.
-    """
-    import lineax._solver.misc as solver_misc
-
-    if hasattr(solver_misc, "structure_equal"):
-        solver_misc.structure_equal = _same_shapes
-
-
 @functools.cache
 def _sharded(structure, options, mode, devices):
     """``solve_block`` over ``len(devices)`` blocks at once, one block per device (``shard_map``)."""
     from jax.sharding import AxisType, PartitionSpec
 
-    _lineax_inside_shard_map()
     mesh = jax.make_mesh((len(devices),), ("sweep",), axis_types=(AxisType.Auto,), devices=devices)
     spec = PartitionSpec("sweep")
     fn = _shard_map(
         functools.partial(_block, structure, options, mode),
-        mesh=mesh, in_specs=(spec, spec, PartitionSpec()), out_specs=spec,
+        mesh=mesh, in_specs=(spec, spec, PartitionSpec(), spec), out_specs=spec,
     )
     return jax.jit(fn)
 
@@ -470,13 +458,26 @@ def _shard_map(fn, **kw):
     return shard_map(fn, check_rep=False, **kw)
 
 
+def _starts_on(structure, options, params, controls, devices):
+    """:func:`block_starts` of ``len(devices)`` equal blocks, each on its own device (they run at once); numpy."""
+    size = jax.tree.leaves(params)[0].shape[0] // len(devices)
+    parts = []
+    for k, device in enumerate(devices):
+        sl = slice(k * size, (k + 1) * size)
+        block = jax.device_put((_take(params, sl), _take(controls, sl)), device)
+        parts.append(block_starts(structure, options, *block))
+    return jax.tree.map(lambda *xs: np.concatenate([np.asarray(x) for x in xs]), *parts)
+
+
 def _run_group(structure, options, mode, params, controls, ts, devices):
     """Run ``len(devices)`` blocks (leading axis ``len(devices) * B``) and return numpy arrays."""
     if len(devices) == 1:
         with jax.default_device(devices[0]):
-            out = solve_block(structure, options, mode, params, controls, ts)
+            out = solve_block(structure, options, mode, params, controls, ts,
+                              block_starts(structure, options, params, controls))
     else:
-        out = _sharded(structure, options, mode, tuple(devices))(params, controls, ts)
+        out = _sharded(structure, options, mode, tuple(devices))(
+            params, controls, ts, _starts_on(structure, options, params, controls, devices))
     return jax.tree.map(np.asarray, out)
 
 

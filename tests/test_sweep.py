@@ -185,8 +185,9 @@ def test_failed_member_does_not_lose_the_others(result, cfg):
     stiffness = np.array(plan.params.main_youngs_modulus)
     stiffness[1] = np.nan
     params = eqx.tree_at(lambda p: p.main_youngs_modulus, plan.params, stiffness)
+    starts = sw.block_starts(plan.structure, plan.options, params, plan.controls)
     out = jax.tree.map(np.asarray, sw.solve_block(plan.structure, plan.options, "shared", params, plan.controls,
-                                                  jnp.asarray(plan.ts)))
+                                                  jnp.asarray(plan.ts), starts))
     t_end, codes = out.t_end, out.code
     assert list(codes) == [0, 2, 0, 0]
     assert t_end[1] < 1e-6 and np.all(t_end[[0, 2, 3]] == 2.0)
@@ -392,6 +393,8 @@ def test_independent_mode_traces_to_the_same_layout(cfg):
     """mode='independent' (vmap of the single-run solve): traced only (a compile would cost ~20 s)."""
     plan = sw.plan_sweep(cfg, {"solver.rtol": [1e-6, 1e-7, 1e-8, 1e-7]}, mode="independent")
     shapes = jax.eval_shape(lambda p, c: sw._block(plan.structure, plan.options, "independent", p, c,
-                                                   jnp.asarray(plan.ts)), plan.params, plan.controls)
+                                                   jnp.asarray(plan.ts),
+                                                   sw.block_starts(plan.structure, plan.options, p, c)),
+                            plan.params, plan.controls)
     assert shapes.t_end.shape == shapes.code.shape == shapes.steps.shape == (4,)
     assert shapes.observables["thrust_b"].shape == (4, len(plan.ts), 3)
