@@ -12,7 +12,7 @@ import sys
 import warnings
 from pathlib import Path
 
-from esail_jax.config import Config, ConfigError, load_config
+from esail_jax.config import Config, ConfigError, load_config, solver_choice
 
 DEFAULT_OUTPUT = "esail_run.nc"
 
@@ -84,6 +84,8 @@ def _cmd_check(args: argparse.Namespace) -> int:
     """Validate a config and print it fully resolved as TOML."""
     cfg = _resolve_config(args.config, args.set)
     _report_warnings(cfg)
+    choice = solver_choice(cfg)
+    sys.stdout.write(f"# integrated with {choice.method} at rtol {choice.rtol:g}, atol {choice.atol:g}, {choice.reason}\n")
     sys.stdout.write(cfg.to_toml())
     return EXIT_OK
 

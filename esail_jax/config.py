@@ -28,7 +28,7 @@ from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from types import MappingProxyType
-from typing import Any
+from typing import Any, NamedTuple
 
 import tomli_w
 
@@ -47,6 +47,7 @@ __all__ = [
     "DIFFERENTIABLE_KEYS",
     "Derivation",
     "PARAM_KEYS",
+    "METHODS",
     "SOLVER_CLASSES",
     "STRUCTURAL_KEYS",
     "aux_chord",
@@ -57,6 +58,10 @@ __all__ = [
     "load_config_text",
     "param_values",
     "parse_override",
+    "RINGING_TOLERANCE",
+    "SolverChoice",
+    "TOLERANCE",
+    "solver_choice",
     "spin_plane_offset",
 ]
 
@@ -141,6 +146,9 @@ SOLVER_CLASSES: Mapping[str, str] = MappingProxyType({
 """``solver.method`` -> the solver class name: diffrax's explicit Runge-Kutta methods, the adaptive classical
 RK4 of ``esail_jax.rk4``, and the linearly implicit Rosenbrock-W methods of ``esail_jax.rosenbrock``
 (``esail_jax.integrate.SOLVERS`` holds the classes)."""
+
+METHODS = ("auto", *SOLVER_CLASSES)
+"""The choices of ``solver.method``: ``"auto"`` (:func:`solver_choice` picks one) or a solver of :data:`SOLVER_CLASSES`."""
 
 SECTION_DOCS: Mapping[str, str] = MappingProxyType(
     {
@@ -252,10 +260,10 @@ _SCHEMA: dict[str, dict[str, Key]] = {
         "state": _s("equilibrium", "Start from the spinning static equilibrium (the default: it reproduces the paper's steady sail) or from unstretched tethers at zero tension (the paper's stated start; the undamped hub then tumbles within ~1000 s, docs/model.md section 6).", ("unstretched", "equilibrium"), structural=True),
     },
     "solver": {
-        "method": _s("rk4", "Time integration method: rk4 (the classical fourth-order Runge-Kutta method, adaptive: the fastest where the tethers' axial waves are not excited, as from the spinning equilibrium), another explicit Runge-Kutta method of diffrax (dopri8: where axial waves are excited and must be resolved, as from unstretched tethers or after a reel stop), or a linearly implicit Rosenbrock-W method (ros34pw2, ros34pw3) with the tethers' axial stiffness implicit.", SOLVER_CLASSES, structural=True),
+        "method": _s("auto", "Time integration method: auto (the default: chosen from the case, docs/model.md section 8: rk4 from the spinning equilibrium, dopri8 where the tethers' axial waves ring or the hub torque drives them), rk4 (the classical fourth-order Runge-Kutta method, adaptive; it damps the axial waves it steps over), another explicit Runge-Kutta method of diffrax (dopri8 resolves ringing axial waves), or a linearly implicit Rosenbrock-W method (ros34pw2, ros34pw3) with the tethers' axial stiffness implicit.", METHODS, structural=True),
         "adaptive": _b(True, "Adaptive step size (PID controller) or fixed steps of dt0.", structural=True),
-        "rtol": _f(1e-8, "1", "Relative tolerance of the step-size controller.", lo=0.0, lo_open=True, hi=1.0, hi_open=True),
-        "atol": _f(1e-8, "1", "Absolute tolerance of the step-size controller.", **_POS),
+        "rtol": _f(None, "1", "Relative tolerance of the step-size controller; unset: 1e-8, or 1e-10 where the tethers' axial waves ring (a deployment, an unstretched start), which 1e-8 damps (see solver_choice).", optional=True, lo=0.0, lo_open=True, hi=1.0, hi_open=True),
+        "atol": _f(None, "1", "Absolute tolerance of the step-size controller; unset: as rtol unset.", optional=True, **_POS),
         "dt0": _f(0.01, "s", "Initial (or fixed) step size.", **_POS),
         "max_steps": _i(10_000_000, "1", "Maximum number of solver steps.", lo=1, hi=1e12, structural=True),
         "constraint_tolerance": _f(1e-10, "1", "Tolerance on the constraint residuals; a saved residual above it is a numerical failure (status 'constraint').", **_POS),
@@ -781,6 +789,11 @@ class Config:
             if mt.length != dep.final_length:
                 notes.append(f"main_tether.length = {mt.length:g} m is not used with deployment: the tethers "
                              "grow from deployment.initial_length to deployment.final_length")
+        ringing = _ringing(self)
+        if self.solver.method == "rk4" and ringing:
+            notes.append(f"solver.method = 'rk4' with {ringing}; RK4 damps undamped waves it steps over "
+                         "(|R(iy)| < 1) and its error estimate does not see it (45 % of the root tension's "
+                         "swing lost over 10 h on a 10 m sail from unstretched tethers): use 'auto' or 'dopri8'")
         env = self.environment
         if env.wind_file is not None and env.wind_model != "series":
             notes.append(f"environment.wind_file is set but environment.wind_model = {env.wind_model!r}: "
@@ -899,6 +912,77 @@ def default_config() -> Config:
 
 # --------------------------------------------------------------------------
 # Derived quantities
+
+
+# --------------------------------------------------------------------------
+# The integration method
+
+
+def _ringing(cfg: Config) -> str | None:
+    """Why the main tethers' undamped axial waves ring in this case (a phrase), or None.
+
+    They ring from unstretched tethers (the start is far from the spinning
+    equilibrium) and in a deployment (each node release, and the reels'
+    abrupt stop). Only structural keys decide, so every member of a sweep
+    gets the same answer.
+    """
+    if cfg.deployment.enabled:
+        return "deployment.enabled = true: node releases and the reels' stop ring the tethers' axial waves"
+    if cfg.initial.state == "unstretched":
+        return "initial.state = 'unstretched': the tethers ring axially from a start away from the spinning equilibrium"
+    return None
+
+
+TOLERANCE = 1e-8
+"""``solver.rtol`` and ``solver.atol`` when unset, where the tethers' axial waves do not ring."""
+
+RINGING_TOLERANCE = 1e-10
+"""``solver.rtol`` and ``solver.atol`` when unset, where they ring (:func:`_ringing`): Dopri8 at 1e-8
+damps the undamped waves (13 % of the root tension's spread lost in the first hour, 49 % by 5 h,
+on a 4-tether 10 m sail from unstretched tethers, against 1e-12); at 1e-10 it keeps them to 1e-4
+over the first hour and within the chaotic scatter after (docs/model.md section 8)."""
+
+
+class SolverChoice(NamedTuple):
+    """The method and tolerances a run integrates with, and why (a phrase for the summary and ``esail check``)."""
+
+    method: str
+    rtol: float
+    atol: float
+    reason: str
+
+
+def solver_choice(cfg: Config) -> SolverChoice:
+    """What ``solver.method = "auto"`` and unset tolerances mean for ``cfg`` (docs/model.md section 8).
+
+    Method: ``solver.method`` itself unless ``"auto"``; then ``"dopri8"``
+    where the main tethers' axial waves ring (:func:`_ringing`: RK4 damps
+    undamped oscillations it steps over, ``|R(iy)| < 1``, unseen by its
+    error estimate) or where the hub torque drives them (``control.mode =
+    'hub'``: RK4 took 2.5-5x Dopri8's steps on the paper's four hub-control
+    cases), else ``"rk4"`` (from the spinning equilibrium the axial waves
+    are not excited, and RK4 at its stability limit is the fastest at the
+    same accuracy). Tolerances: as given, else :data:`RINGING_TOLERANCE`
+    where the waves ring and :data:`TOLERANCE` elsewhere. Only structural
+    keys decide, so every member of a sweep integrates alike.
+    """
+    ringing = _ringing(cfg)
+    method = cfg.solver.method
+    if method != "auto":
+        why = "as set by solver.method"
+    elif ringing:
+        method, why = "dopri8", f"chosen by 'auto': {ringing}, which RK4 would damp"
+    elif cfg.control.mode == "hub":
+        method, why = "dopri8", "chosen by 'auto': control.mode = 'hub' drives modes that RK4 resolves with 2.5-5x Dopri8's steps"
+    else:
+        method, why = "rk4", ("chosen by 'auto': from the spinning equilibrium the tethers' axial waves are not "
+                              "excited, and RK4 at its stability limit is the fastest method at the same accuracy")
+    unset = RINGING_TOLERANCE if ringing else TOLERANCE
+    rtol = unset if cfg.solver.rtol is None else cfg.solver.rtol
+    atol = unset if cfg.solver.atol is None else cfg.solver.atol
+    if (cfg.solver.rtol is None or cfg.solver.atol is None) and cfg.solver.adaptive:
+        why += f"; tolerances unset: {unset:g}" + (" where the axial waves ring" if ringing else "")
+    return SolverChoice(method, rtol, atol, why)
 
 
 # --------------------------------------------------------------------------

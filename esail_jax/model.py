@@ -59,13 +59,14 @@ def model_from_config(cfg, voltage_law=None) -> Model:
     """The :class:`Model` of a validated Config (reads a wind series file; ConfigError if it is bad)."""
     structure = structure_from_config(cfg, voltage_law)
     sol, out = cfg.solver, cfg.output
+    choice = config_mod.solver_choice(cfg)
     options = SolverOptions(
-        method=sol.method,
+        method=choice.method,
         adaptive=bool(sol.adaptive),
         max_steps=int(sol.max_steps),
         initial_state=cfg.initial.state,
     )
-    controls = Controls(duration=out.duration, dt0=sol.dt0, rtol=sol.rtol, atol=sol.atol)
+    controls = Controls(duration=out.duration, dt0=sol.dt0, rtol=choice.rtol, atol=choice.atol)
     return Model(
         structure=structure,
         options=options,

@@ -85,6 +85,9 @@ def summary(ds):
         f"simulated: {t[-1] if t.size else 0.0:.6g} s in {ds.attrs.get('wall_time', float('nan')):.3g} s wall, "
         f"{ds.attrs.get('num_steps')} steps ({ds.attrs.get('num_rejected_steps')} rejected)",
     ]
+    if "method" in ds.attrs:
+        lines.append(f"method: {ds.attrs['method']} at rtol {ds.attrs.get('rtol'):g}, atol {ds.attrs.get('atol'):g}, "
+                     f"{ds.attrs.get('method_reason')}")
     wall, compile_ = ds.attrs.get("wall_time"), ds.attrs.get("compile_time")
     if t.size and t[-1] > 0 and ds.attrs.get("num_steps") is not None and compile_ is not None:
         lines.append(f"{int(ds.attrs['num_steps']) / t[-1]:.3g} steps per simulated second; wall time "

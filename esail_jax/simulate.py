@@ -164,7 +164,9 @@ class _Run:
 
         times = np.concatenate([p[0] for p in self.pieces])
         obs = {k: np.concatenate([p[1][k] for p in self.pieces]) for k in self.pieces[-1][1]}
+        choice = config_mod.solver_choice(self.cfg)
         info = {"status": self.status, "message": self.message, "t_end": self.t_now,
+                "method": choice.method, "rtol": choice.rtol, "atol": choice.atol, "method_reason": choice.reason,
                 **{k: int(v) for k, v in zip(_STEP_COUNTS, self.stats)},
                 "wall_time": self.wall0 + time.perf_counter() - self.started}
         info["compile_time"] = float(self.compile_time)

@@ -1,0 +1,85 @@
+"""solver.method = "auto" and unset tolerances (config.solver_choice): which method and tolerances
+each kind of case gets, that the run, the summary and `esail check` say so, that an explicit RK4
+where the axial waves ring is warned about, and that the choice keeps a ringing sail's energy where
+RK4 at the old default loses it."""
+
+import numpy as np
+import pytest
+
+import esail_jax as es
+from esail_jax.cli import main
+from esail_jax.config import RINGING_TOLERANCE, TOLERANCE, solver_choice
+from esail_jax.model import model_from_config
+
+
+def _cfg(**changes):
+    return es.default_config().replace(**changes)
+
+
+@pytest.mark.parametrize(("changes", "method", "tol"), [
+    ({}, "rk4", TOLERANCE),
+    ({"control.mode": "hub+remote"}, "rk4", TOLERANCE),
+    ({"control.mode": "hub"}, "dopri8", TOLERANCE),
+    ({"initial.state": "unstretched"}, "dopri8", RINGING_TOLERANCE),
+    ({"deployment.enabled": True}, "dopri8", RINGING_TOLERANCE),
+    ({"deployment.enabled": True, "initial.state": "unstretched", "control.mode": "hub"}, "dopri8", RINGING_TOLERANCE),
+])
+def test_auto_choice(changes, method, tol):
+    choice = solver_choice(_cfg(**changes))
+    assert (choice.method, choice.rtol, choice.atol) == (method, tol, tol)
+    assert choice.reason.startswith("chosen by 'auto'")
+    model = model_from_config(_cfg(**changes))
+    assert model.options.method == method
+    assert float(model.controls.rtol) == float(model.controls.atol) == tol
+
+
+def test_what_is_given_is_kept():
+    choice = solver_choice(_cfg(**{"solver.method": "tsit5", "solver.rtol": 1e-6, "initial.state": "unstretched"}))
+    assert (choice.method, choice.rtol, choice.atol) == ("tsit5", 1e-6, RINGING_TOLERANCE)
+    assert choice.reason.startswith("as set by solver.method")
+    given = solver_choice(_cfg(**{"solver.rtol": 1e-7, "solver.atol": 1e-9}))
+    assert (given.method, given.rtol, given.atol) == ("rk4", 1e-7, 1e-9)
+    assert "unset" not in given.reason
+
+
+@pytest.mark.parametrize("changes", [{"initial.state": "unstretched"}, {"deployment.enabled": True}])
+def test_explicit_rk4_where_waves_ring_is_warned(changes):
+    ringing = [w for w in _cfg(**{"solver.method": "rk4", **changes}).warnings() if "RK4 damps" in w]
+    assert len(ringing) == 1 and next(iter(changes)) in ringing[0]
+    assert not [w for w in _cfg(**changes).warnings() if "RK4 damps" in w]  # auto: no warning
+    assert not [w for w in _cfg(**{"solver.method": "rk4"}).warnings() if "RK4 damps" in w]
+
+
+def test_check_says_which_method_runs(tmp_path, capsys):
+    path = tmp_path / "case.toml"
+    path.write_text('[initial]\nstate = "unstretched"\n')
+    assert main(["check", str(path)]) == 0
+    first = capsys.readouterr().out.splitlines()[0]
+    assert first.startswith("# integrated with dopri8 at rtol 1e-10, atol 1e-10, chosen by 'auto'")
+    assert "initial.state = 'unstretched'" in first
+
+
+RINGING = {
+    "main_tether.count": 3, "main_tether.length": 10.0, "main_tether.elements": 1, "aux_tether.enabled": False,
+    "environment.thrust": False, "environment.gravity": False, "initial.state": "unstretched",
+    "hub.spin_rate": 0.1, "output.duration": 300.0, "output.save_interval": 1.0, "output.progress": False,
+}
+"""Three 10 m tethers of one element from unstretched, spinning at 0.1 rad/s, no thrust, gravity or
+control: each tether snaps slack and taut again every 1.4 s (its axial mode, 4.5 rad/s) for the whole
+run, and the total energy is conserved by the equations."""
+
+
+@pytest.mark.slow
+def test_default_keeps_the_ringing_energy_that_rk4_loses():
+    """Relative energy change over 300 s (about 210 periods): measured 1e-11 at the default (Dopri8 at
+    1e-10) and 3e-7 with RK4 at 1e-8; the bounds sit 100x and 10x from those. The ringing holds
+    about 1e-3 of the energy (the rest is the spin), so RK4 loses about 3e-4 of it."""
+    auto = es.simulate(_cfg(**RINGING))
+    rk4 = es.simulate(_cfg(**RINGING, **{"solver.method": "rk4", "solver.rtol": 1e-8, "solver.atol": 1e-8}))
+    assert auto.attrs["method"] == "dopri8" and auto.attrs["rtol"] == RINGING_TOLERANCE
+    assert "method: dopri8 at rtol 1e-10" in es.summary(auto)
+    assert float(auto.tension_main.min()) == 0.0 and float(auto.tension_main.max()) > 0.3  # it snaps
+    drift = {name: abs(float(ds.energy[-1] - ds.energy[0]) / float(ds.energy[0])) for name, ds in
+             (("auto", auto), ("rk4", rk4))}
+    assert drift["auto"] < 1e-9, drift
+    assert drift["rk4"] > 3e-8, drift
