@@ -15,6 +15,18 @@ from .system import _chain_mass_action, chain_node_masses
 
 
 
+def _angle(u, v):
+    """Angle (rad) between unit vectors ``u`` and ``v`` (3,): ``atan2(|u x v|, u . v)``.
+
+    Full precision near 0 and pi, where ``arccos(u . v)`` resolves only ~1e-8 rad
+    (1e-2 of a nutation of 1e-6 rad); the gradient is finite (zero) where the
+    vectors are parallel.
+    """
+    c = jnp.cross(u, v)
+    s2 = c @ c
+    return jnp.arctan2(jnp.where(s2 > 0, jnp.sqrt(jnp.where(s2 > 0, s2, 1.0)), 0.0), u @ v)
+
+
 def _chain_potential(chain, l0, rho, tidal):
     """Tidal potential (J) of a chain, ``-1/2 sum_ab M_ab x_a . G x_b`` (consistent with the force)."""
     gx = jnp.einsum("ij,jte->ite", tidal, chain)
@@ -174,11 +186,11 @@ def observe(t, state, system):
         "torque_thrust_b": jnp.cross(r_ct_b - r_cm_b, force_b),
         "torque_tension_b": jnp.sum(jnp.cross(r_b, t_b, axis=0), axis=1),
         "spin_rate": ev.sail_spin_rate,
-        "nutation_angle": jnp.where(jnp.abs(a[:, 0] @ n) < 1.0, jnp.arccos(jnp.where(jnp.abs(a[:, 0] @ n) < 1.0, a[:, 0] @ n, 0.0)), jnp.where(a[:, 0] @ n > 0, 0.0, jnp.pi)),  # gradient-safe at |cos| = 1
+        "nutation_angle": _angle(a[:, 0], n),
         "coning_angle": coning,
         "coning_angle_mean": jnp.mean(coning),
         "sun_side": jnp.sign(n @ sun_dir),
-        "sail_angle": jnp.where(jnp.abs(n @ sun_dir) < 1.0, jnp.arccos(jnp.where(jnp.abs(n @ sun_dir) < 1.0, n @ sun_dir, 0.0)), jnp.where(n @ sun_dir > 0, 0.0, jnp.pi)),  # gradient-safe at |cos| = 1
+        "sail_angle": _angle(n, sun_dir),
         "energy": energy(ev, state, system),
         "angular_momentum": angular_momentum(state, system),
         "linear_momentum": qd @ system.first_moments,
