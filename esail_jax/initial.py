@@ -122,7 +122,6 @@ def equilibrium(system, *, rtol=1e-10, atol=1e-10, max_steps=100):
     ea = system.ea_main
     # a deploying sail: its deployed length, and remote units carrying the stowed aux tether
     length = jnp.sum(system.l0_main[0]) if s.deployment else p.main_length
-    aux_length = jnp.sum(system.l0_aux[0]) if s.deployment else p.aux_length
     ru_mass = system.ru_mass[0]
     r_tip = p.hub_radius + length
     rho = p.main_linear_density
@@ -150,6 +149,7 @@ def equilibrium(system, *, rtol=1e-10, atol=1e-10, max_steps=100):
         out = _unit_cols(mid - p.spin_plane_offset * x_b[:, None, None])
         frac = jnp.arange(1, s.aux_elements) / s.aux_elements
         load = p.aux_linear_density * w**2 * r_tip
+        aux_length = jnp.sum(system.l0_aux[0]) if s.deployment else p.aux_length
         sag = (3.0 * load * aux_length**4 / (64.0 * system.ea_aux)) ** (1.0 / 3.0)
         bow = sag * 4.0 * frac * (1.0 - frac)
         inner = aux[:, :, 1:-1] + out * bow[None, None, :]

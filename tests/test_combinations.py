@@ -1,0 +1,136 @@
+"""Every valid combination of the structural switches runs: a pairwise covering set of them on a
+tiny sail (every pair of values of every two switches appears in at least one case), each taken
+through model building, the start and one step of its method in the fast suite, and through a
+whole short run (``es.simulate``) in the slow one. A combination the code does not support must
+be refused by the config with a message that names its keys, before anything reaches JAX."""
+
+import itertools
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from allpairspy import AllPairs
+
+import esail_jax as es
+from esail_jax import integrate, rosenbrock, simulate
+from esail_jax.config import ConfigError
+from esail_jax.deployment import deployment_segments, first_system
+from esail_jax.dynamics import vector_field
+from esail_jax.model import model_from_config
+from esail_jax.observables import observe
+from esail_jax.system import assemble
+
+SWITCHES = {
+    "main_tether.mass_matrix": ["consistent", "lumped"],
+    "aux_tether.enabled": [True, False],
+    "aux_tether.mass_matrix": ["consistent", "lumped"],
+    "environment.wind_model": ["constant", "series", "synthetic"],
+    "environment.gravity": [True, False],
+    "environment.thrust": [True, False],
+    "environment.temperature_scaling": [False, True],
+    "control.mode": ["none", "hub", "hub+remote"],
+    "control.saturation": ["clip", "smooth"],
+    "control.nutation_damping": [False, True],
+    "voltage_control.mode": ["constant", "sail_angle"],
+    "initial.state": ["equilibrium", "unstretched"],
+    "solver.method": ["auto", "rk4", "ros34pw2"],
+    "solver.adaptive": [True, False],
+    "solver.tension_model": ["hard", "smooth"],
+    "deployment.enabled": [False, True],
+}
+"""Each switch that selects code and the values it takes (gravity, thrust and temperature scaling
+are traced parameters, but ride along at no extra cost). Of the methods, one of each kind of code
+path: the adaptive classical RK4 (esail_jax.rk4), a Rosenbrock-W method (ros34pw3 is ros34pw2's
+code) and 'auto', which runs dopri8 (a diffrax tableau, as are tsit5 and the others) wherever
+the case pairs it with an unstretched start, a deployment or hub control, and rk4 elsewhere."""
+
+TINY = {
+    "main_tether.count": 3, "main_tether.length": 500.0, "main_tether.elements": 2, "aux_tether.elements": 2,
+    "control.gain_hub": 2.0, "control.gain_remote": 1.0, "control.gain_nutation": 1.0,
+    "deployment.initial_length": 300.0, "deployment.final_length": 500.0, "deployment.speed": 1.0,
+    "attitude.sail_angle_deg": 30.0, "output.duration": 0.1, "output.save_interval": 0.05,
+    "solver.dt0": 0.01, "output.progress": False,
+}
+"""3 tethers x 2 elements of 500 m with a ring of 2-element aux tethers, every gain on, a reel-out
+of 300 -> 500 m; 0.1 s in steps of 0.01 s (fixed) or from 0.01 s (adaptive)."""
+
+KEYS = tuple(SWITCHES)
+CASES = [dict(zip(KEYS, values)) for values in AllPairs([SWITCHES[k] for k in KEYS])]
+CASES.append({**CASES[0], "deployment.enabled": True, "aux_tether.enabled": False,
+              "initial.state": "equilibrium"})  # once an IndexError in the equilibrium start
+
+
+def _label(case):
+    return ",".join(f"{k.split('.')[1]}={v}" for k, v in case.items())
+
+
+def test_the_cases_cover_every_pair():
+    for (a, b) in itertools.combinations(KEYS, 2):
+        seen = {(c[a], c[b]) for c in CASES}
+        assert seen == set(itertools.product(SWITCHES[a], SWITCHES[b])), (a, b)
+
+
+@pytest.fixture(scope="module")
+def wind_file(tmp_path_factory):
+    path = tmp_path_factory.mktemp("wind") / "wind.csv"
+    path.write_text("time [h],speed [km/s],density [cm^-3],temperature [K]\n"
+                    "0,400,7.3,139254\n1,450,5.0,150000\n")
+    return str(path)
+
+
+def _config(case, wind_file):
+    extra = {"environment.wind_file": wind_file} if case["environment.wind_model"] == "series" else {}
+    return es.default_config().replace(**{**TINY, **case, **extra})
+
+
+@eqx.filter_jit
+def _one_step(model, y0):
+    """One step of the model's method (with the constraint projection) from ``y0``, and its observables."""
+    s = model.structure
+    if s.deployment:
+        system = first_system(s, model.params, deployment_segments(s, model.params, model.controls.duration)[1])
+    else:
+        system = assemble(s, model.params)
+    cls = integrate.stepper(model.options.method, integrate.project_step)
+    solver = cls(linearisation=rosenbrock.TETHERS) if issubclass(cls, rosenbrock.RosenbrockW) else cls()
+    terms, t1 = diffrax.ODETerm(vector_field), model.controls.dt0
+    state = solver.init(terms, 0.0, t1, y0, system)
+    y1, _, _, _, result = solver.step(terms, 0.0, t1, y0, system, state, made_jump=False)
+    return y1, observe(t1, y1, system), result
+
+
+def _finite(tree):
+    return all(bool(jnp.all(jnp.isfinite(x))) for x in jax.tree.leaves(tree))
+
+
+@pytest.mark.parametrize("case", CASES, ids=_label)
+def test_model_start_and_one_step(case, wind_file):
+    """Through model building, the start and one step: finite, the hub constraints held."""
+    try:
+        cfg = _config(case, wind_file)
+    except ConfigError as err:  # a refusal names a key of the case
+        assert any(key in str(err) for key in case), str(err)
+        return
+    model = model_from_config(cfg)
+    y0 = simulate.start(model)
+    y1, obs, result = _one_step(model, y0)
+    assert result == diffrax.RESULTS.successful
+    assert _finite(y0) and _finite(y1) and _finite(obs)
+    # the projection holds the hub's natural coordinates rigid to round-off (constraint residuals)
+    assert float(np.max(obs["constraint_residual"])) < 1e-9
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", CASES, ids=_label)
+def test_short_run(case, wind_file):
+    """The whole driver (segments, saves, failure checks, the Dataset) on every case: status ok."""
+    try:
+        cfg = _config(case, wind_file)
+    except ConfigError:
+        return  # covered above
+    ds = es.simulate(cfg)
+    assert ds.attrs["status"] == "ok", ds.attrs["message"]
+    assert ds.time.size == 3 and np.isfinite(ds.spin_rate.values).all()
