@@ -45,6 +45,7 @@ __all__ = [
     "Section",
     "CONFIGURATION_OFFSET",
     "DIFFERENTIABLE_KEYS",
+    "FIXED_STEP_ONLY",
     "Derivation",
     "PARAM_KEYS",
     "METHODS",
@@ -546,6 +547,21 @@ def _first_step(v):
     sol, out = v["solver"], v["output"]
     if sol["dt0"] > out["duration"]:
         return f"solver.dt0 = {sol['dt0']!r}: must be <= output.duration = {out['duration']!r}"
+    return None
+
+
+FIXED_STEP_ONLY = frozenset({"euler"})
+"""The methods that give no error estimate, so take fixed steps only (tests/test_config.py checks this
+against the solvers)."""
+
+
+@_rule("solver.method", "solver.adaptive",
+       doc="A method without an error estimate (euler) needs solver.adaptive = false.")
+def _fixed_step_method(v):
+    sol = v["solver"]
+    if sol["method"] in FIXED_STEP_ONLY and sol["adaptive"]:
+        return (f"solver.method = {sol['method']!r} with solver.adaptive = true: this method gives no error "
+                "estimate for a step-size controller (set solver.adaptive = false, or choose another method)")
     return None
 
 

@@ -85,6 +85,7 @@ def summary(ds):
         f"simulated: {t[-1] if t.size else 0.0:.6g} s in {ds.attrs.get('wall_time', float('nan')):.3g} s wall, "
         f"{ds.attrs.get('num_steps')} steps ({ds.attrs.get('num_rejected_steps')} rejected)",
     ]
+    lines += [f"warning: {w}" for w in ds.attrs.get("config_warnings", "").splitlines()]
     if "method" in ds.attrs:
         lines.append(f"method: {ds.attrs['method']} at rtol {ds.attrs.get('rtol'):g}, atol {ds.attrs.get('atol'):g}, "
                      f"{ds.attrs.get('method_reason')}")

@@ -170,6 +170,8 @@ class _Run:
                 **{k: int(v) for k, v in zip(_STEP_COUNTS, self.stats)},
                 "wall_time": self.wall0 + time.perf_counter() - self.started}
         info["compile_time"] = float(self.compile_time)
+        if self.cfg.warnings():
+            info["config_warnings"] = "\n".join(self.cfg.warnings())
         return self.monitor.annotate(to_dataset(times, obs, self.model.structure, self.cfg, info))
 
 

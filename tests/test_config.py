@@ -188,7 +188,31 @@ BAD_CONFIGS = [
      "deployment.final_length", "deployment.initial_length"),
     ({"aux_tether": {"length": -1.0}}, "aux_tether.length", "> 0"),
     ({"initial": {"state": "relaxed"}}, "initial.state", "'equilibrium'"),
+    ({"solver": {"method": "euler"}}, "solver.method = 'euler' with solver.adaptive = true", "no error estimate"),
 ]
+
+
+def test_fixed_step_only_methods_are_those_without_an_error_estimate():
+    """config.FIXED_STEP_ONLY (refused with adaptive steps) is exactly the explicit solvers that
+    diffrax's step-size controller refuses on dy/dt = -y (the Rosenbrock-W methods, which need a
+    System, have embedded estimates: tests/test_rosenbrock.py)."""
+    import diffrax
+    import jax.numpy as jnp
+
+    from esail_jax import rosenbrock
+    from esail_jax.integrate import SOLVERS
+
+    refused = set()
+    for name, cls in SOLVERS.items():
+        if issubclass(cls, rosenbrock.RosenbrockW):
+            continue
+        try:
+            diffrax.diffeqsolve(diffrax.ODETerm(lambda t, y, args: -y), cls(), 0.0, 1.0, 0.1, jnp.ones(2),
+                                stepsize_controller=diffrax.PIDController(rtol=1e-3, atol=1e-3))
+        except RuntimeError as err:
+            assert "error estimates" in str(err)
+            refused.add(name)
+    assert refused == set(C.FIXED_STEP_ONLY)
 
 
 @pytest.mark.parametrize("sections, named, fragment", BAD_CONFIGS)

@@ -78,6 +78,8 @@ def test_default_keeps_the_ringing_energy_that_rk4_loses():
     rk4 = es.simulate(_cfg(**RINGING, **{"solver.method": "rk4", "solver.rtol": 1e-8, "solver.atol": 1e-8}))
     assert auto.attrs["method"] == "dopri8" and auto.attrs["rtol"] == RINGING_TOLERANCE
     assert "method: dopri8 at rtol 1e-10" in es.summary(auto)
+    assert "RK4 damps" in rk4.attrs["config_warnings"] and "warning: solver.method = 'rk4'" in es.summary(rk4)
+    assert "config_warnings" not in auto.attrs
     assert float(auto.tension_main.min()) == 0.0 and float(auto.tension_main.max()) > 0.3  # it snaps
     drift = {name: abs(float(ds.energy[-1] - ds.energy[0]) / float(ds.energy[0])) for name, ds in
              (("auto", auto), ("rk4", rk4))}
