@@ -2,8 +2,8 @@
 
 Every key of ``config.SCHEMA`` with a fixed set of values (a choice or a boolean, except the
 output and failure-handling switches, which select no model code) is drawn at random, seeded, on
-a tiny sail (3 tethers x 2 elements of 500 m, a 2-element aux ring, every gain on, a reel-out of
-300 -> 500 m, 0.1 s). Each draw is run by ``es.simulate``; a ConfigError is a refusal (fine), any
+the tests' sail for combinations (``tests/sails.py``: 3 tethers x 2 elements of 500 m, a 2-element
+aux ring, every gain on, a reel-out of 300 -> 500 m, 0.1 s). Each draw is run by ``es.simulate``; a ConfigError is a refusal (fine), any
 other exception a failure. Prints one JSON line per draw and exits 1 if any draw raised.
 
     python benchmarks/fuzz_configs.py --seed 7 --draws 30
@@ -21,17 +21,11 @@ from pathlib import Path
 import esail_jax as es
 from esail_jax.config import ConfigError, iter_keys
 
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+from sails import TINY_COMBINATIONS  # noqa: E402  (the tests' sail for every combination)
+
 SKIP = {"output.progress", "solver.on_failure"}
 """Switches that select no model code."""
-
-TINY = {
-    "main_tether.count": 3, "main_tether.length": 500.0, "main_tether.elements": 2, "aux_tether.elements": 2,
-    "control.gain_hub": 2.0, "control.gain_remote": 1.0, "control.gain_nutation": 1.0,
-    "deployment.initial_length": 300.0, "deployment.final_length": 500.0, "deployment.speed": 1.0,
-    "attitude.sail_angle_deg": 30.0, "output.duration": 0.1, "output.save_interval": 0.05,
-    "solver.dt0": 0.01, "output.progress": False,
-}
-
 
 def switches():
     """Dotted key -> its values, for every choice and boolean key of the schema but :data:`SKIP`."""
@@ -49,7 +43,7 @@ def switches():
 def config(case, wind_file):
     """The Config of one case (dotted key -> value) on the tiny sail; raises ConfigError if refused."""
     extra = {"environment.wind_file": wind_file} if case.get("environment.wind_model") == "series" else {}
-    return es.default_config().replace(**{**TINY, **case, **extra})
+    return es.default_config().replace(**{**TINY_COMBINATIONS, **case, **extra})
 
 
 def main():

@@ -24,6 +24,18 @@ well inside its bend at these gains), fixed Tsit5 steps of 0.05 s: the gradient 
 tests. ``solver.max_steps`` is small because reverse mode allocates its checkpoints from it."""
 
 
+TINY_COMBINATIONS = {
+    "main_tether.count": 3, "main_tether.length": 500.0, "main_tether.elements": 2, "aux_tether.elements": 2,
+    "control.gain_hub": 2.0, "control.gain_remote": 1.0, "control.gain_nutation": 1.0,
+    "deployment.initial_length": 300.0, "deployment.final_length": 500.0, "deployment.speed": 1.0,
+    "attitude.sail_angle_deg": 30.0, "output.duration": 0.1, "output.save_interval": 0.05,
+    "solver.dt0": 0.01, "output.progress": False,
+}
+"""3 tethers x 2 elements of 500 m with a ring of 2-element aux tethers, every gain on, a reel-out
+of 300 -> 500 m; 0.1 s in steps of 0.01 s (fixed) or from 0.01 s (adaptive): every combination of
+the switches (tests/test_combinations.py, benchmarks/fuzz_configs.py)."""
+
+
 def small_sail(**overrides):
     """:data:`SMALL` on the default config, with dotted ``overrides``."""
     return es.default_config().replace(**{**SMALL, **overrides})

@@ -22,6 +22,7 @@ from esail_jax.dynamics import vector_field
 from esail_jax.model import model_from_config
 from esail_jax.observables import observe
 from esail_jax.system import assemble
+from sails import TINY_COMBINATIONS
 
 SWITCHES = {
     "main_tether.mass_matrix": ["consistent", "lumped"],
@@ -46,16 +47,6 @@ are traced parameters, but ride along at no extra cost). Of the methods, one of 
 path: the adaptive classical RK4 (esail_jax.rk4), a Rosenbrock-W method (ros34pw3 is ros34pw2's
 code) and 'auto', which runs dopri8 (a diffrax tableau, as are tsit5 and the others) wherever
 the case pairs it with an unstretched start, a deployment or hub control, and rk4 elsewhere."""
-
-TINY = {
-    "main_tether.count": 3, "main_tether.length": 500.0, "main_tether.elements": 2, "aux_tether.elements": 2,
-    "control.gain_hub": 2.0, "control.gain_remote": 1.0, "control.gain_nutation": 1.0,
-    "deployment.initial_length": 300.0, "deployment.final_length": 500.0, "deployment.speed": 1.0,
-    "attitude.sail_angle_deg": 30.0, "output.duration": 0.1, "output.save_interval": 0.05,
-    "solver.dt0": 0.01, "output.progress": False,
-}
-"""3 tethers x 2 elements of 500 m with a ring of 2-element aux tethers, every gain on, a reel-out
-of 300 -> 500 m; 0.1 s in steps of 0.01 s (fixed) or from 0.01 s (adaptive)."""
 
 KEYS = tuple(SWITCHES)
 CASES = [dict(zip(KEYS, values)) for values in AllPairs([SWITCHES[k] for k in KEYS])]
@@ -83,7 +74,7 @@ def wind_file(tmp_path_factory):
 
 def _config(case, wind_file):
     extra = {"environment.wind_file": wind_file} if case["environment.wind_model"] == "series" else {}
-    return es.default_config().replace(**{**TINY, **case, **extra})
+    return es.default_config().replace(**{**TINY_COMBINATIONS, **case, **extra})
 
 
 @eqx.filter_jit
