@@ -263,7 +263,7 @@ _SCHEMA: dict[str, dict[str, Key]] = {
     "solver": {
         "method": _s("auto", "Time integration method: auto (the default: chosen from the case, docs/model.md section 8: rk4 from the spinning equilibrium, dopri8 where the tethers' axial waves ring or the hub torque drives them), rk4 (the classical fourth-order Runge-Kutta method, adaptive; it damps the axial waves it steps over), another explicit Runge-Kutta method of diffrax (dopri8 resolves ringing axial waves), or a linearly implicit Rosenbrock-W method (ros34pw2, ros34pw3) with the tethers' axial stiffness implicit.", METHODS, structural=True),
         "adaptive": _b(True, "Adaptive step size (PID controller) or fixed steps of dt0.", structural=True),
-        "rtol": _f(None, "1", "Relative tolerance of the step-size controller; unset: 1e-8, or 1e-10 where the tethers' axial waves ring (a deployment, an unstretched start), which 1e-8 damps (see solver_choice).", optional=True, lo=0.0, lo_open=True, hi=1.0, hi_open=True),
+        "rtol": _f(None, "1", "Relative tolerance of the step-size controller; unset: 1e-8, or 1e-11 where the tethers' axial waves ring (a deployment, an unstretched start), which 1e-8 damps (docs/model.md section 4).", optional=True, lo=0.0, lo_open=True, hi=1.0, hi_open=True),
         "atol": _f(None, "1", "Absolute tolerance of the step-size controller; unset: as rtol unset.", optional=True, **_POS),
         "dt0": _f(0.01, "s", "Initial (or fixed) step size.", **_POS),
         "max_steps": _i(10_000_000, "1", "Maximum number of solver steps.", lo=1, hi=1e12, structural=True),
@@ -952,11 +952,13 @@ def _ringing(cfg: Config) -> str | None:
 TOLERANCE = 1e-8
 """``solver.rtol`` and ``solver.atol`` when unset, where the tethers' axial waves do not ring."""
 
-RINGING_TOLERANCE = 1e-10
-"""``solver.rtol`` and ``solver.atol`` when unset, where they ring (:func:`_ringing`): Dopri8 at 1e-8
-damps the undamped waves (13 % of the root tension's spread lost in the first hour, 49 % by 5 h,
-on a 4-tether 10 m sail from unstretched tethers, against 1e-12); at 1e-10 it keeps them to 1e-4
-over the first hour and within the chaotic scatter after (docs/model.md section 8)."""
+RINGING_TOLERANCE = 1e-11
+"""``solver.rtol`` and ``solver.atol`` when unset, where they ring (:func:`_ringing`). The undamped waves
+lose what the integrator damps at every step and drift in phase: on a 4-tether 10 m sail from
+unstretched tethers, against Dopri8 at 1e-12, Dopri8 at 1e-8 lost 13 % of the root tension's spread
+in the first hour and 49 % by 5 h; pointwise, Dopri8 at 1e-10 parted from 1e-12 by 1e-3 of the
+tension's swing at 51 min and at 1e-11 only at 2.3 h, when the snapping tethers' chaos parts every
+tolerance (docs/model.md section 4)."""
 
 
 class SolverChoice(NamedTuple):

@@ -214,6 +214,7 @@ def test_non_toml_file(tmp_path, capsys, content, fragments):
     ("main_tether.elements=0", ["main_tether.elements", "[1, 400]"]),
     ("environment.gravity=maybe", ["environment.gravity", "true/false"]),
     ("solver.method=rk45", ["solver.method = 'rk45'", "'dopri8'"]),
+    ("solver.method=euler", ["solver.method = 'euler' with solver.adaptive = true", "no error estimate"]),
     ("attitude.sail_angle_deg=1e3", ["attitude.sail_angle_deg", "[-180, 180]"]),
     ("control.gain_remote=-3", ["control.gain_remote", "must be >= 0"]),
     ("output.duration=1e400", ["output.duration", "finite"]),

@@ -55,7 +55,7 @@ def test_check_says_which_method_runs(tmp_path, capsys):
     path.write_text('[initial]\nstate = "unstretched"\n')
     assert main(["check", str(path)]) == 0
     first = capsys.readouterr().out.splitlines()[0]
-    assert first.startswith("# integrated with dopri8 at rtol 1e-10, atol 1e-10, chosen by 'auto'")
+    assert first.startswith("# integrated with dopri8 at rtol 1e-11, atol 1e-11, chosen by 'auto'")
     assert "initial.state = 'unstretched'" in first
 
 
@@ -72,12 +72,12 @@ run, and the total energy is conserved by the equations."""
 @pytest.mark.slow
 def test_default_keeps_the_ringing_energy_that_rk4_loses():
     """Relative energy change over 300 s (about 210 periods): measured 1e-11 at the default (Dopri8 at
-    1e-10) and 3e-7 with RK4 at 1e-8; the bounds sit 100x and 10x from those. The ringing holds
+    1e-11) and 3e-7 with RK4 at 1e-8; the bounds sit 100x and 10x from those. The ringing holds
     about 1e-3 of the energy (the rest is the spin), so RK4 loses about 3e-4 of it."""
     auto = es.simulate(_cfg(**RINGING))
     rk4 = es.simulate(_cfg(**RINGING, **{"solver.method": "rk4", "solver.rtol": 1e-8, "solver.atol": 1e-8}))
     assert auto.attrs["method"] == "dopri8" and auto.attrs["rtol"] == RINGING_TOLERANCE
-    assert "method: dopri8 at rtol 1e-10" in es.summary(auto)
+    assert "method: dopri8 at rtol 1e-11" in es.summary(auto)
     assert "RK4 damps" in rk4.attrs["config_warnings"] and "warning: solver.method = 'rk4'" in es.summary(rk4)
     assert "config_warnings" not in auto.attrs
     assert float(auto.tension_main.min()) == 0.0 and float(auto.tension_main.max()) > 0.3  # it snaps
