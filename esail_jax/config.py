@@ -261,7 +261,7 @@ _SCHEMA: dict[str, dict[str, Key]] = {
         "state": _s("equilibrium", "Start from the spinning static equilibrium (the default: it reproduces the paper's steady sail) or from unstretched tethers at zero tension (the paper's stated start; the undamped hub then tumbles within ~1000 s, docs/model.md section 6).", ("unstretched", "equilibrium"), structural=True),
     },
     "solver": {
-        "method": _s("auto", "Time integration method: auto (the default: chosen from the case, docs/model.md section 8: rk4 from the spinning equilibrium, dopri8 where the tethers' axial waves ring or the hub torque drives them), rk4 (the classical fourth-order Runge-Kutta method, adaptive; it damps the axial waves it steps over), another explicit Runge-Kutta method of diffrax (dopri8 resolves ringing axial waves), or a linearly implicit Rosenbrock-W method (ros34pw2, ros34pw3) with the tethers' axial stiffness implicit.", METHODS, structural=True),
+        "method": _s("auto", "Time integration method: auto (the default: chosen from the case, docs/model.md section 4: rk4 from the spinning equilibrium, dopri8 where the tethers' axial waves ring or the hub torque drives them), rk4 (the classical fourth-order Runge-Kutta method, adaptive; it damps the axial waves it steps over), another explicit Runge-Kutta method of diffrax (dopri8 resolves ringing axial waves), or a linearly implicit Rosenbrock-W method (ros34pw2, ros34pw3) with the tethers' axial stiffness implicit.", METHODS, structural=True),
         "adaptive": _b(True, "Adaptive step size (PID controller) or fixed steps of dt0.", structural=True),
         "rtol": _f(None, "1", "Relative tolerance of the step-size controller; unset: 1e-8, or 1e-11 where the tethers' axial waves ring (a deployment, an unstretched start), which 1e-8 damps (docs/model.md section 4).", optional=True, lo=0.0, lo_open=True, hi=1.0, hi_open=True),
         "atol": _f(None, "1", "Absolute tolerance of the step-size controller; unset: as rtol unset.", optional=True, **_POS),
@@ -808,8 +808,8 @@ class Config:
         ringing = _ringing(self)
         if self.solver.method == "rk4" and ringing:
             notes.append(f"solver.method = 'rk4' with {ringing}; RK4 damps undamped waves it steps over "
-                         "(|R(iy)| < 1) and its error estimate does not see it (45 % of the root tension's "
-                         "swing lost over 10 h on a 10 m sail from unstretched tethers): use 'auto' or 'dopri8'")
+                         "(|R(iy)| < 1) and its error estimate does not see it (94 % of the root tension's "
+                         "spread lost by hour 5 on a 10 m sail from unstretched tethers): use 'auto' or 'dopri8'")
         env = self.environment
         if env.wind_file is not None and env.wind_model != "series":
             notes.append(f"environment.wind_file is set but environment.wind_model = {env.wind_model!r}: "
@@ -971,7 +971,7 @@ class SolverChoice(NamedTuple):
 
 
 def solver_choice(cfg: Config) -> SolverChoice:
-    """What ``solver.method = "auto"`` and unset tolerances mean for ``cfg`` (docs/model.md section 8).
+    """What ``solver.method = "auto"`` and unset tolerances mean for ``cfg`` (docs/model.md section 4).
 
     Method: ``solver.method`` itself unless ``"auto"``; then ``"dopri8"``
     where the main tethers' axial waves ring (:func:`_ringing`: RK4 damps
