@@ -784,6 +784,8 @@ def _dataset(plan, out, chunk, n_devices, wall):
         "vary": json.dumps({k: [row[i] for row in plan.values] for i, k in enumerate(plan.keys)}),
         "zip": int(plan.zip),
         "mode": plan.mode,
+        "method": plan.options.method,
+        "method_reason": config_mod.solver_choice(plan.base).reason,
         "chunk_size": int(chunk),
         "devices": int(n_devices),
         "members": int(n),

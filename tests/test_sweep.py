@@ -147,6 +147,7 @@ def test_dataset_layout(result, cfg):
     assert json.loads(ds.attrs["vary"]) == {k: [r[i] for r in sw.plan_sweep(cfg, VARY).values]
                                             for i, k in enumerate(VARY)}
     assert ds.attrs["chunk_size"] == CHUNK and ds.attrs["mode"] == "shared"
+    assert ds.attrs["method"] == "tsit5" and ds.attrs["method_reason"].startswith("as set by")
     assert np.all(np.isfinite(ds.energy.values))
     # The members differ where they should: the initial spin rate is the varied one.
     np.testing.assert_allclose(ds.hub_omega_b.isel(time=0, axis=0).values, [0.004, 0.006] * 3, rtol=1e-9)
