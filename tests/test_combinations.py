@@ -64,6 +64,17 @@ def test_the_cases_cover_every_pair():
         assert seen == set(itertools.product(SWITCHES[a], SWITCHES[b])), (a, b)
 
 
+@pytest.fixture(autouse=True)
+def _drop_compiled():
+    """Each case compiles programs of its own structure, which no other test uses: drop them after it.
+
+    In both full runs made after these tests were added without it, a worker aborted inside XLA
+    while compiling (the failure conftest.RESIDENT_LIMIT describes); this keeps the 30 cases'
+    programs from accumulating in the worker."""
+    yield
+    jax.clear_caches()
+
+
 @pytest.fixture(scope="module")
 def wind_file(tmp_path_factory):
     path = tmp_path_factory.mktemp("wind") / "wind.csv"
