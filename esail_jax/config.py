@@ -64,6 +64,8 @@ __all__ = [
     "TOLERANCE",
     "solver_choice",
     "spin_plane_offset",
+    "split_dotted",
+    "suggest",
 ]
 
 
@@ -300,7 +302,7 @@ def iter_keys() -> Iterator[tuple[str, Key]]:
 # Names and suggestions
 
 
-def _suggest(word: str, candidates, prefix: str = "") -> str:
+def suggest(word: str, candidates, prefix: str = "") -> str:
     """'; did you mean 'x'?' for the nearest candidate, or ''."""
     close = difflib.get_close_matches(word, list(candidates), n=1, cutoff=0.6)
     return f"; did you mean '{prefix}{close[0]}'?" if close else ""
@@ -313,7 +315,7 @@ def _elsewhere(name: str) -> str:
 
 
 def _unknown_section(section: str) -> ConfigError:
-    hint = _suggest(section, SCHEMA) or _elsewhere(section)
+    hint = suggest(section, SCHEMA) or _elsewhere(section)
     if not hint:
         hint = f"; sections are {', '.join(SCHEMA)}"
     return ConfigError(f"unknown section '{section}'{hint}")
@@ -321,21 +323,21 @@ def _unknown_section(section: str) -> ConfigError:
 
 def _unknown_key(section: str, name: str) -> ConfigError:
     dotted = f"{section}.{name}"
-    hint = _suggest(name, SCHEMA[section], prefix=f"{section}.")
-    hint = hint or _elsewhere(name) or _suggest(dotted, _DOTTED)
+    hint = suggest(name, SCHEMA[section], prefix=f"{section}.")
+    hint = hint or _elsewhere(name) or suggest(dotted, _DOTTED)
     if not hint:
         hint = f"; keys of [{section}] are {', '.join(SCHEMA[section])}"
     return ConfigError(f"unknown key '{dotted}'{hint}")
 
 
-def _split_dotted(dotted: str) -> tuple[str, str]:
+def split_dotted(dotted: str) -> tuple[str, str]:
     """``'a.b'`` -> ``('a', 'b')``, checked against the schema."""
     section, dot, name = dotted.partition(".")
     if not dot or not name or "." in name:
-        hint = _elsewhere(dotted) or _suggest(dotted, _DOTTED)
+        hint = _elsewhere(dotted) or suggest(dotted, _DOTTED)
         raise ConfigError(f"'{dotted}' is not a 'section.key' name{hint}")
     if section not in SCHEMA:
-        hint = _suggest(dotted, _DOTTED)
+        hint = suggest(dotted, _DOTTED)
         if hint:
             raise ConfigError(f"unknown key '{dotted}'{hint}")
         raise _unknown_section(section)
@@ -385,7 +387,7 @@ def _coerce(dotted: str, key: Key, value: Any) -> Any:
             raise _bad(dotted, value, f"expected a string, got {type(value).__name__}")
         if key.choices is not None and value not in key.choices:
             options = ", ".join(repr(c) for c in key.choices)
-            hint = _suggest(value, key.choices)
+            hint = suggest(value, key.choices)
             raise _bad(dotted, value, f"must be one of {options}{hint}")
         return value
     number = _number(dotted, key, value)
@@ -696,7 +698,7 @@ class Config:
     def __getitem__(self, dotted: str) -> Any:
         """The value of a dotted key, e.g. ``cfg["main_tether.length"]``."""
         try:
-            section, name = _split_dotted(dotted)
+            section, name = split_dotted(dotted)
         except ConfigError as err:
             raise KeyError(str(err)) from None
         return self._sections[section][name]
@@ -746,7 +748,7 @@ class Config:
         nested = self._nested()
         for name, value in changes.items():
             if "." in name:
-                section, key = _split_dotted(name)
+                section, key = split_dotted(name)
                 nested[section][key] = value
                 continue
             if name not in SCHEMA:
@@ -867,7 +869,7 @@ def parse_override(text: str) -> tuple[str, Any]:
     dotted, raw = dotted.strip(), raw.strip()
     if not eq or not dotted:
         raise ConfigError(f"bad override {text!r}: expected 'section.key=value'")
-    section, name = _split_dotted(dotted)
+    section, name = split_dotted(dotted)
     return dotted, _parse_value(dotted, SCHEMA[section][name], raw)
 
 

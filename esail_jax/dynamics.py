@@ -28,7 +28,7 @@ def ends(chain):
     return chain[:, :, :-1], chain[:, :, 1:]
 
 
-def _unit(v, axis=0):
+def unit(v, axis=0):
     """Unit vector along ``axis`` with a gradient-safe norm."""
     n2 = jnp.sum(v * v, axis=axis, keepdims=True)
     safe = jnp.where(n2 > 0, n2, 1.0)
@@ -48,7 +48,7 @@ def spin_normal(ru, x_b):
     if ru.shape[1] < 3:
         return x_b
     s = jnp.sum(jnp.cross(ru, jnp.roll(ru, -1, axis=1), axis=0), axis=1)
-    return _unit(s)
+    return unit(s)
 
 
 def sail_spin_rate(b, bd, masses, n):
@@ -102,7 +102,7 @@ def wind_at(t, sun_pos, p, model):
     """
     speed, n_1au, t_1au = solar_wind.conditions(t, p, model)
     density, temp = environment.plasma_at(sun_pos, n_1au, t_1au, p.temperature_scaling)
-    wind = speed * solar_wind.direction(_unit(sun_pos), p)
+    wind = speed * solar_wind.direction(unit(sun_pos), p)
     return wind, jnp.stack([speed, density, temp])
 
 
@@ -118,7 +118,7 @@ def _thrust_loads(main, wind, plasma, volts, p):
     xa, xb = ends(main)
     dx = xb - xa
     length = tether.length(dx)
-    tangent = _unit(dx)
+    tangent = unit(dx)
     f = environment.thrust_per_length(
         tangent, wind[:, None, None], plasma[1], plasma[2], volts, p.main_radius, p.thrust_coefficient
     )
@@ -188,7 +188,7 @@ def evaluate(t, state, system):
             volts = p.voltage
             voltages = jnp.full(s.count, p.voltage)
         else:
-            voltages = voltage.tether_voltages(s.voltage_law, t, ru, ru_d, system.ru_mass, n, w_t, _unit(sun_pos),
+            voltages = voltage.tether_voltages(s.voltage_law, t, ru, ru_d, system.ru_mass, n, w_t, unit(sun_pos),
                                                frame[:, 1], wind, plasma, p, s.smooth_saturation)
             volts = voltages[:, None]
         thrust_half = _thrust_loads(main, wind, plasma, volts, p)
@@ -218,14 +218,14 @@ def evaluate(t, state, system):
             f_hub = f_hub + hub.torque_force(tau_c, ph)
         if s.control_mode == "hub+remote":
             force = saturate(p.gain_remote * (p.desired_spin_rate - w_t), p.max_force, s.smooth_saturation)
-            f_ru = active * force * _unit(jnp.cross(n[:, None], ru, axis=0))
+            f_ru = active * force * unit(jnp.cross(n[:, None], ru, axis=0))
             f_main = f_main.at[:, :, -1].add(f_ru)
         tau_n = jnp.zeros(3)
         if s.nutation_damping:  # a torque against the hub's angular velocity across its axis
             w_perp = omega - (omega @ x_b) * x_b
             rate = tether.length(w_perp)
             size = saturate(p.gain_nutation * rate, p.max_nutation_torque, s.smooth_saturation)
-            tau_n = -size * _unit(w_perp)
+            tau_n = -size * unit(w_perp)
             f_hub = f_hub + hub.torque_force(tau_n, ph)
 
     with jax.named_scope("constraint_solve"):

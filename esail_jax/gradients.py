@@ -100,14 +100,14 @@ def _check_names(wrt: Sequence[str], allow_fields: bool) -> tuple[str, ...]:
             continue
         if "." in name:
             try:
-                config_mod._split_dotted(name)
+                config_mod.split_dotted(name)
             except ConfigError as err:
                 raise ConfigError(f"wrt: {err}") from None
             raise ConfigError(
                 f"wrt: '{name}' is not a continuous parameter; differentiable keys are "
                 + ", ".join(CONFIG_KEYS)
             )
-        hint = config_mod._suggest(name, [*CONFIG_KEYS, *_PARAM_FIELDS])
+        hint = config_mod.suggest(name, [*CONFIG_KEYS, *_PARAM_FIELDS])
         raise ConfigError(f"wrt: unknown parameter '{name}'{hint}")
     if len(set(names)) != len(names):
         raise ConfigError(f"wrt: a parameter is named twice in {', '.join(names)}")
@@ -280,7 +280,7 @@ def parse_observable(text: str) -> tuple[str, int | None]:
     """
     name, dot, comp = text.strip().partition(".")
     if name not in DIMS:
-        hint = config_mod._suggest(name, DIMS)
+        hint = config_mod.suggest(name, DIMS)
         raise ConfigError(f"unknown observable '{name}'{hint}")
     dims = DIMS[name]
     if not dot:

@@ -10,7 +10,7 @@ import jax.numpy as jnp
 
 from . import environment, hub, tether
 from .constants import MU_SUN
-from .dynamics import _unit, evaluate, main_stiffness
+from .dynamics import unit, evaluate, main_stiffness
 from .system import _chain_mass_action, chain_node_masses
 
 
@@ -163,10 +163,10 @@ def observe(t, state, system):
     n = ev.spin_normal
     chord = ev.main[:, :, -1] - ev.main[:, :, 0]
     coning = jnp.arcsin(jnp.clip((n @ chord) / jnp.sqrt(jnp.sum(chord * chord, axis=0)), -1.0, 1.0))
-    sun_dir = _unit(pos)
+    sun_dir = unit(pos)
     ph, phd = ev.hub, ev.hub_rate
     ru = ev.main[:, :, -1] - cm[:, None]
-    spin_dir = _unit(jnp.cross(n[:, None], ru, axis=0))
+    spin_dir = unit(jnp.cross(n[:, None], ru, axis=0))
     return {
         "sun_distance": dist,
         "sun_distance_increment": increment,

@@ -213,10 +213,10 @@ def _check_key(key: str) -> None:
     if key not in CONFIG_KEYS:
         if "." in key and key.split(".")[0] in config_mod.SCHEMA:
             try:
-                config_mod._split_dotted(key)
+                config_mod.split_dotted(key)
             except ConfigError as err:
                 raise ConfigError(f"params: {err}") from None
-        hint = config_mod._suggest(key, CONFIG_KEYS)
+        hint = config_mod.suggest(key, CONFIG_KEYS)
         raise ConfigError(f"params: '{key}' is not a tunable continuous parameter{hint}; tunable keys are "
                           + ", ".join(CONFIG_KEYS))
 
@@ -335,7 +335,7 @@ def tune(
         raise ConfigError(f"params: a key is named twice in {', '.join(keys)}")
     if isinstance(objective, str):
         if objective not in OBJECTIVES:
-            hint = config_mod._suggest(objective, OBJECTIVES)
+            hint = config_mod.suggest(objective, OBJECTIVES)
             raise ConfigError(f"objective '{objective}' is unknown{hint}; built-in objectives: {', '.join(OBJECTIVES)}")
         name = objective
         fn = _objective(objective, tuple(sorted((objective_kwargs or {}).items())))
@@ -344,7 +344,7 @@ def tune(
     else:
         raise ConfigError(f"objective must be a name or a callable, got {type(objective).__name__}")
     if optimizer not in ("adam", "sgd", "lbfgs"):
-        hint = config_mod._suggest(optimizer, ("adam", "sgd", "lbfgs"))
+        hint = config_mod.suggest(optimizer, ("adam", "sgd", "lbfgs"))
         raise ConfigError(f"optimizer '{optimizer}' is unknown{hint}; use adam, sgd or lbfgs")
     if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
         raise ConfigError(f"steps = {steps!r}: must be an integer >= 1")
