@@ -34,7 +34,7 @@ import xarray as xr
 
 import esail_jax as es
 from esail_jax.config import solver_choice
-from esail_jax.results import write_dataset
+from esail_jax._io.results import write_dataset
 
 from _table import write_table
 from bench_core import SERIES

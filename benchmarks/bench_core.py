@@ -30,11 +30,12 @@ import jax
 import numpy as np
 
 import esail_jax as es
-from esail_jax import initial, integrate, stiffness
-from esail_jax.dynamics import vector_field
-from esail_jax.model import model_from_config
-from esail_jax.simulate import solve, start
-from esail_jax.system import assemble
+from esail_jax._model import initial, stiffness
+from esail_jax._solvers import integrate
+from esail_jax._model.dynamics import vector_field
+from esail_jax._model.model import model_from_config
+from esail_jax._drivers.simulate import solve, start
+from esail_jax._model.system import assemble
 
 from _table import write_table
 

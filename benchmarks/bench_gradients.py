@@ -7,7 +7,7 @@ and horizons of 10 min, 1 h and 5 h, measures:
 
 * ``forward``: the plain solve (``adjoint="checkpoint"``, primal only);
 * ``reverse``: value and gradient of a scalar objective (the spin-rate
-  tracking objective of :mod:`esail_jax.tune`) with respect to ALL the
+  tracking objective of :mod:`esail_jax._drivers.tune`) with respect to ALL the
   continuous parameters of the issue (14) -- one backward pass;
 * ``fwd-mode``: ``jax.jacfwd`` (diffrax ``ForwardMode``) of the same
   objective with respect to ``--forward-params`` parameters (default 2,
@@ -75,8 +75,8 @@ def child(args):
     import numpy as np
 
     jax.config.update("jax_enable_x64", True)
-    from esail_jax.gradients import observables_fn
-    from esail_jax.tune import spin_rate_tracking
+    from esail_jax._drivers.gradients import observables_fn
+    from esail_jax._drivers.tune import spin_rate_tracking
 
     cfg = config(args)
     mode = args.child

@@ -28,7 +28,7 @@ import diffrax
 import jax
 
 import esail_jax as es
-from bench_core import timed_solve  # same timing (compile, run, steps, result)
+from bench_core import timed_solve  # same timing (compile s, run s, Solution)
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 
@@ -59,7 +59,7 @@ def main():
     lines = [
         f"# esail_jax scenario benchmark on {platform.processor() or platform.machine()}, "
         f"{os.cpu_count()} cores, JAX {jax.__version__} ({jax.devices()[0].platform}); "
-        f"{args.duration:g} s simulated per scenario, Dopri8 adaptive (rtol/atol of the files)",
+        f"{args.duration:g} s simulated per scenario, each file's method and tolerances ("auto" where unset)",
         f"{'family':<21} {'scenario':<24} {'elements':>8} {'compile s':>10} {'wall s':>8} {'steps':>8} "
         f"{'sim s/wall s':>13} {'ms/step':>8}",
     ]
@@ -70,7 +70,8 @@ def main():
             "output.save_interval": min(60.0, args.duration),
             "output.progress": False,
         })
-        compile_s, run_s, steps, result = timed_solve(cfg)
+        compile_s, run_s, sol = timed_solve(cfg)
+        steps, result = int(sol.stats["num_steps"]), sol.result
         elements = f"{cfg.main_tether.elements}+{cfg.aux_tether.elements}"
         note = "" if result == diffrax.RESULTS.successful else f"  ({diffrax.RESULTS[result]})"
         lines.append(
@@ -78,9 +79,6 @@ def main():
             f"{args.duration / run_s:>13.1f} {1e3 * run_s / max(steps, 1):>8.3f}{note}"
         )
         print(lines[-1], flush=True)
-    if not deployment_cases() and not args.only:
-        lines.append(f"{'deployment + control':<21} {'(not implemented yet)':<24}")
-        print(lines[-1])
     os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
     with open(args.out, "w") as fh:
         fh.write("\n".join(lines) + "\n")

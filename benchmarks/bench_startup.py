@@ -2,7 +2,7 @@
 
 Two measurements of the same case (default: the paper's, 300 s simulated):
 
-* **compile and cache** -- ``esail_jax.simulate`` in three fresh processes:
+* **compile and cache** -- ``esail_jax._drivers.simulate`` in three fresh processes:
   the cache off, the cache empty (this compiles and writes it) and the
   cache filled by the previous one; each reports the run's
   ``attrs["compile_time"]`` (tracing, lowering and compiling, or loading)
@@ -68,9 +68,9 @@ def main():
                   ("cache filled", fresh_process(changes, cache))]
 
     import esail_jax as es
-    from esail_jax.integrate import SEGMENT_STEPS
-    from esail_jax.model import model_from_config
-    from esail_jax.simulate import simulate, solve, start
+    from esail_jax._solvers.integrate import SEGMENT_STEPS
+    from esail_jax._model.model import model_from_config
+    from esail_jax._drivers.simulate import simulate, solve, start
 
     cfg = es.default_config().replace(**changes)
     model = model_from_config(cfg)

@@ -30,9 +30,11 @@ import jax.numpy as jnp
 import numpy as np
 
 import esail_jax as es
-import esail_jax.sweep as sw
-from esail_jax.model import model_from_config
-from esail_jax.simulate import solve
+from esail_jax._drivers.sweep import block as sweep_block
+from esail_jax._drivers.sweep import devices as sweep_devices
+from esail_jax._drivers.sweep import plan as sweep_plan
+from esail_jax._model.model import model_from_config
+from esail_jax._drivers.simulate import solve
 
 
 def small_sail(duration, fixed, method="dopri8"):
@@ -67,22 +69,22 @@ def single(cfg, repeats):
 def batch(cfg, size, mode, repeats):
     """One block of ``size`` members on one device, or ``size / devices`` members on each device at once."""
     angles = list(np.linspace(0.0, 45.0, size))
-    plan = sw.plan_sweep(cfg, {"attitude.sail_angle_deg": angles}, mode=mode)
+    plan = es.plan_sweep(cfg, {"attitude.sail_angle_deg": angles}, mode=mode)
     ts = jnp.asarray(plan.ts)
     devices = jax.local_devices()
     if len(devices) == 1:
-        starts = sw.block_starts(plan.structure, plan.options, plan.params, plan.controls)
+        starts = sweep_block.block_starts(plan.structure, plan.options, plan.params, plan.controls)
         args = (plan.structure, plan.options, mode, plan.params, plan.controls, ts, starts)
         t0 = time.perf_counter()
-        compiled = sw.solve_block.lower(*args).compile()
+        compiled = sweep_block.solve_block.lower(*args).compile()
         compile_s = time.perf_counter() - t0
         run, out = median_time(  # the members' starts included, as in a sweep
-            lambda: compiled(*args[3:6], sw.block_starts(plan.structure, plan.options, plan.params, plan.controls)),
+            lambda: compiled(*args[3:6], sweep_block.block_starts(plan.structure, plan.options, plan.params, plan.controls)),
             repeats)
     else:
         if size % len(devices):
             raise SystemExit(f"batch {size} does not split over {len(devices)} devices")
-        fn = functools.partial(sw.run_chunk, plan.structure, plan.options, mode, plan.params, plan.controls, ts,
+        fn = functools.partial(sweep_devices.run_chunk, plan.structure, plan.options, mode, plan.params, plan.controls, ts,
                                size // len(devices))
         t0 = time.perf_counter()
         fn()
@@ -97,7 +99,7 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=60.0, help="simulated seconds per member")
     parser.add_argument("--batches", type=int, nargs="+", default=[1, 8, 64, 256])
-    parser.add_argument("--mode", choices=sw.MODES, default="shared")
+    parser.add_argument("--mode", choices=sweep_plan.MODES, default="shared")
     parser.add_argument("--fixed", action="store_true", help="fixed steps of 0.01 s instead of adaptive")
     parser.add_argument("--method", default="dopri8", help="solver.method of every run")
     parser.add_argument("--repeats", type=int, default=3)
@@ -107,7 +109,7 @@ def main():
     parser.add_argument("--out", default=os.path.join("results", "bench_sweep.txt"))
     args = parser.parse_args()
     if args.cpu_cores > 1:
-        sw.use_cpu_cores(args.cpu_cores)
+        es.use_cpu_cores(args.cpu_cores)
 
     cfg = small_sail(args.duration, args.fixed, args.method)
     device = jax.devices()[0]

@@ -25,12 +25,12 @@ import jax.numpy as jnp
 import numpy as np
 
 import esail_jax as es
-from esail_jax.dynamics import project, vector_field
-from esail_jax.integrate import SOLVERS
-from esail_jax.model import model_from_config
-from esail_jax.simulate import solve
-from esail_jax.deployment import deployment_segments
-from esail_jax.system import assemble
+from esail_jax._model.dynamics import project, vector_field
+from esail_jax._solvers.integrate import SOLVERS
+from esail_jax._model.model import model_from_config
+from esail_jax._drivers.simulate import solve
+from esail_jax._model.deployment import deployment_segments
+from esail_jax._model.system import assemble
 
 from _table import write_table
 

@@ -13,12 +13,11 @@ The public API (docs/interface.md)::
     f = es.observables_fn(cfg, wrt=["control.gain_hub"])    # pure, differentiable
     tuned = es.tune(cfg, ["control.gain_hub"])     # optax on f
 
-``es.simulate``, ``es.sweep`` and ``es.tune`` are the modules of the same
-name, callable as their main function (``es.sweep(...)`` is
-``esail_jax.sweep.sweep(...)``), so ``import esail_jax.sweep`` gives the
-module and nothing shadows it. Everything but the config is imported on
-first use, so ``esail check`` and ``esail --help`` never import JAX.
-Float64 is switched on in one place, :mod:`esail_jax.precision`, when the
+The names below are the public face; the implementation lives in private
+packages (``_model``, ``_solvers``, ``_drivers``, ``_io``, ``_runtime``,
+docs/architecture.md). Only the config is imported eagerly; everything else
+on first use, so ``esail check`` and ``esail --help`` never import JAX.
+Float64 is switched on in one place, ``_runtime/precision.py``, when the
 numerical core is first imported.
 """
 
@@ -29,32 +28,44 @@ from .config import ConfigError as ConfigError
 from .config import default_config as default_config
 from .config import load_config as load_config
 
+# public name -> (private module, attribute; None: the module itself)
 _LAZY = {
-    # callable modules
-    "simulate": ("simulate", None),
-    "sweep": ("sweep", None),
-    "tune": ("tune", None),
-    "gradients": ("gradients", None),
-    "plot": ("plot", None),
-    # single runs and their parts
-    "resume": ("simulate", "resume"),
-    "solve": ("simulate", "solve"),
-    "model_from_config": ("model", "model_from_config"),
-    "Model": ("model", "Model"),
-    "Solution": ("integrate", "Solution"),
-    "SolverOptions": ("integrate", "SolverOptions"),
-    "Controls": ("integrate", "Controls"),
-    "State": ("dynamics", "State"),
-    "Params": ("system", "Params"),
-    "Structure": ("system", "Structure"),
-    "assemble": ("system", "assemble"),
-    # gradients
-    "observables_fn": ("gradients", "observables_fn"),
-    "sensitivity": ("gradients", "sensitivity"),
-    # results
-    "summary": ("results", "summary"),
-    "write_dataset": ("results", "write_dataset"),
-    "load_checkpoint": ("results", "load_checkpoint"),
+    # runs
+    "simulate": ("_drivers.simulate", "simulate"),
+    "resume": ("_drivers.simulate", "resume"),
+    "solve": ("_drivers.simulate", "solve"),
+    "start": ("_drivers.simulate", "start"),
+    "model_from_config": ("_model.model", "model_from_config"),
+    "Model": ("_model.model", "Model"),
+    "Solution": ("_solvers.integrate", "Solution"),
+    "SolverOptions": ("_solvers.integrate", "SolverOptions"),
+    "Controls": ("_solvers.integrate", "Controls"),
+    "State": ("_model.dynamics", "State"),
+    "Params": ("_model.system", "Params"),
+    "Structure": ("_model.system", "Structure"),
+    "assemble": ("_model.system", "assemble"),
+    "VoltageInputs": ("_model.voltage", "VoltageInputs"),
+    # sweeps
+    "sweep": ("_drivers.sweep.driver", "sweep"),
+    "plan_sweep": ("_drivers.sweep.plan", "plan_sweep"),
+    "use_cpu_cores": ("_drivers.sweep.devices", "use_cpu_cores"),
+    # gradients and tuning
+    "observables_fn": ("_drivers.gradients", "observables_fn"),
+    "ObservablesFn": ("_drivers.gradients", "ObservablesFn"),
+    "sensitivity": ("_drivers.gradients", "sensitivity"),
+    "Sensitivity": ("_drivers.gradients", "Sensitivity"),
+    "SlackCrossingWarning": ("_drivers.gradients", "SlackCrossingWarning"),
+    "tune": ("_drivers.tune", "tune"),
+    "TuneResult": ("_drivers.tune", "TuneResult"),
+    "OBJECTIVES": ("_drivers.tune", "OBJECTIVES"),
+    "read_history": ("_drivers.tune", "read_history"),
+    # results and plots
+    "summary": ("_io.results", "summary"),
+    "write_dataset": ("_io.results", "write_dataset"),
+    "load_checkpoint": ("_io.results", "load_checkpoint"),
+    "plot": ("_io.plot", None),
+    # runtime
+    "cache_directory": ("_runtime.compilation", "cache_directory"),
 }
 
 __all__ = ["Config", "ConfigError", "default_config", "load_config", *_LAZY]

@@ -50,7 +50,7 @@ def _resolve_config(path: str | None, overrides: list[str]) -> Config:
         except OSError as err:
             raise UsageError(f"cannot read config '{path}': {err.strerror or err}") from None
     cfg = cfg.with_overrides(overrides)
-    from esail_jax import solar_wind
+    from esail_jax._model import solar_wind
 
     solar_wind.table(cfg)  # a wind series file is read and checked before anything compiles
     return cfg
@@ -97,8 +97,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     _check_output_path(out)
     _report_warnings(cfg)
 
-    from esail_jax import results  # noqa: F401  (imported now, not after an interruption)
-    from esail_jax.simulate import simulate
+    from esail_jax._io import results  # noqa: F401  (imported now, not after an interruption)
+    from esail_jax._drivers.simulate import simulate
 
     _log_to_stderr()
     ckpt = _checkpoint_path(out)
@@ -137,7 +137,7 @@ def _checkpoint_path(out: Path) -> str:
 
 def _finish_run(ds, out: Path, ckpt: str) -> int:
     """Write a run's result, print its summary, and turn its status into an exit code."""
-    from esail_jax.results import summary, write_dataset
+    from esail_jax._io.results import summary, write_dataset
 
     try:
         write_dataset(ds, out)
@@ -154,7 +154,7 @@ def _finish_run(ds, out: Path, ckpt: str) -> int:
 
 def _split_cpu(text: str) -> None:
     """``--cpu-cores N|all``: the CPU as that many JAX devices (before anything starts JAX)."""
-    from esail_jax.sweep import use_cpu_cores
+    from esail_jax._drivers.sweep.devices import use_cpu_cores
 
     try:
         count = None if text == "all" else int(text)
@@ -194,8 +194,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     _check_output_path(out)
     _report_warnings(cfg)
 
-    from esail_jax.results import write_dataset
-    from esail_jax.sweep import sweep
+    from esail_jax._io.results import write_dataset
+    from esail_jax._drivers.sweep.driver import sweep
 
     ds = sweep(cfg, vary, zip=args.zip, chunk_size=args.chunk_size, cluster=args.cluster,
                progress=not args.no_progress, mode=args.mode, handle_signals=args.cluster is None)
@@ -224,7 +224,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     """Optimise continuous parameters against an objective; write the tuned TOML and a loss history."""
     import math
 
-    from esail_jax.tune import OBJECTIVES, tune
+    from esail_jax._drivers.tune import OBJECTIVES, tune
 
     if not args.objective:
         raise UsageError(f"--objective is required ({', '.join(OBJECTIVES)})")
@@ -279,9 +279,9 @@ def _cmd_sensitivity(args: argparse.Namespace) -> int:
     import json
     import math
 
-    from esail_jax import gradients
+    from esail_jax._drivers import gradients
     from esail_jax.config import SCHEMA
-    from esail_jax.variables import UNITS
+    from esail_jax._io.variables import UNITS
 
     of = [o.strip() for o in args.of.split(",") if o.strip()]
     wrt = [k.strip() for k in args.wrt.split(",") if k.strip()]
@@ -326,7 +326,7 @@ def _cmd_sensitivity(args: argparse.Namespace) -> int:
 
 def _cmd_plot(args: argparse.Namespace) -> int:
     """Draw the paper's figure set for one or more run files (overlaid) as PNGs."""
-    from esail_jax import plot
+    from esail_jax._io import plot
 
     files = args.run_files
     labels = args.label or None
@@ -374,7 +374,7 @@ def _cmd_resume(args: argparse.Namespace) -> int:
     name = str(ckpt)
     out = Path(args.output) if args.output else Path(name[: -len(".ckpt")] if name.endswith(".ckpt") else name + ".nc")
     _check_output_path(out)
-    from esail_jax.simulate import resume
+    from esail_jax._drivers.simulate import resume
 
     _log_to_stderr()
     try:

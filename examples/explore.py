@@ -22,11 +22,11 @@ import jax
 import numpy as np
 
 import esail_jax as es
-import esail_jax.plot as ep
-from esail_jax.gradients import observables_fn
-from esail_jax.simulate import solve
+from esail_jax import plot as ep
+from esail_jax import observables_fn
+from esail_jax import solve
 
-try:  # in Jupyter, show the returned matplotlib figures inline (esail_jax.plot never imports pyplot)
+try:  # in Jupyter, show the returned matplotlib figures inline (es.plot never imports pyplot)
     get_ipython().run_line_magic("matplotlib", "inline")  # noqa: F821
 except NameError:  # run as a plain script
     pass
@@ -80,7 +80,7 @@ ds
 # %% [markdown]
 # ## 3. Plot
 #
-# `esail_jax.plot` draws the paper's figure set (hours on the time axis,
+# `es.plot` draws the paper's figure set (hours on the time axis,
 # degrees for angles). `ep.figure(name, runs)` returns a matplotlib Figure;
 # `ep.figure_set(ds, "figures/")` writes them all as PNGs (as `esail plot`
 # does).

@@ -449,7 +449,7 @@ def figures(paper, control, deploy, out):
     import paper_figures as pf
     import reproduce_control as rc
 
-    import esail_jax.plot
+    from esail_jax import plot as ep
 
     for stem, build, labels, single in pf.PAPER_FIGURES:
         if all(run in paper for run in labels.values()):
@@ -460,7 +460,7 @@ def figures(paper, control, deploy, out):
     if rc.REMOTE_RUN in control:
         rc.fig18(control[rc.REMOTE_RUN], out / "fig18_hub_remote_control.png")
     if deploy is not None:
-        esail_jax.plot.save(esail_jax.plot.overview(deploy), out / "fig19_deployment.png")
+        ep.save(ep.overview(deploy), out / "fig19_deployment.png")
 
 
 def main(argv=None):

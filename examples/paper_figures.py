@@ -1,16 +1,16 @@
 """Paper-style figures (Du, Zhu & Li, CNSNS 95 (2021) 105663) from esail_jax results.
 
 Every ``fig*`` function takes ``xarray.Dataset`` results from
-``esail_jax.simulate`` and returns a :class:`matplotlib.figure.Figure`; the
+``es.simulate`` and returns a :class:`matplotlib.figure.Figure`; the
 caller saves it (:func:`save`). Single-run figures (6, 7) take one Dataset;
 comparison figures (9-12, 14-16) take a dict ``{label: Dataset}`` and overlay
 the runs in the dict's order.
 
-Conventions (those of :mod:`esail_jax.plot`, which draws every panel): time
+Conventions (those of `es.plot`, which draws every panel): time
 axes in hours, angles in degrees, everything else in SI (Sun-distance
 increment in m or km). Body-frame vectors are drawn as three stacked panels
 (x, y, z), because the spin component is orders of magnitude larger than the
-transverse ones. This module only arranges ``esail_jax.plot`` panels into the
+transverse ones. This module only arranges ``es.plot`` panels into the
 paper's multi-panel layouts; ``esail plot RUN.nc`` draws the same panels one
 figure per quantity.
 
@@ -28,7 +28,7 @@ from __future__ import annotations
 
 from matplotlib.figure import Figure
 
-import esail_jax.plot as ep
+from esail_jax import plot as ep
 
 __all__ = [
     "PAPER_FIGURES",
@@ -60,7 +60,7 @@ def _figure(suptitle, rows, cols, size):
 
 
 def _panel(fig, cell, name, runs, letter, title):
-    """Panel ``name`` of esail_jax.plot in ``cell``, titled '(letter) title', tether 0 for per-tether data."""
+    """Panel ``name`` of es.plot in ``cell``, titled '(letter) title', tether 0 for per-tether data."""
     return ep.draw(fig, cell, name, runs, tethers=[0], title=f"({letter}) {title}")
 
 

@@ -30,7 +30,6 @@ from pathlib import Path
 import numpy as np
 
 import esail_jax as es
-import esail_jax.plot
 from esail_jax.config import load_config_text
 
 HERE = Path(__file__).resolve().parent
@@ -57,13 +56,13 @@ def spin_inertia(cfg, length):
 def spinning_inertia(cfg, spins):
     """Spin inertia (kg m^2) of the sail at its final length in its spinning equilibrium at each of ``spins`` (rad/s).
 
-    The model's own sail (``esail_jax.initial``'s equilibrium, the tethers
+    The model's own sail (``esail_jax._model.initial``'s equilibrium, the tethers
     stretched and the auxiliary chords bowed out by their centrifugal load),
     where :func:`spin_inertia` is a flat sail of straight chords.
     """
-    from esail_jax import initial, observables
-    from esail_jax.model import model_from_config
-    from esail_jax.system import assemble
+    from esail_jax._model import initial, observables
+    from esail_jax._model.model import model_from_config
+    from esail_jax._model.system import assemble
 
     out = []
     for spin in spins:  # the spin is a traced parameter: one compile

@@ -26,7 +26,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import esail_jax as es
-from esail_jax.sweep import sweep
+from esail_jax import sweep
 
 # %%
 parser = argparse.ArgumentParser(description="sail angle x spin-plane offset sweep")

@@ -1,6 +1,6 @@
 """Tune the spin-control gains of the 10 km sail (hub + remote-unit control) with Adam.
 
-Objective (``esail_jax.tune.spin_rate_tracking``): time-integrated squared
+Objective (``es.OBJECTIVES["spin_rate"]``): time-integrated squared
 spin-rate error (sail and hub, normalised by the initial gap) plus a
 control-effort penalty (``(tau/tau_max)^2 + mean (F_i/F_max)^2``, weight
 0.05), with the smooth (tanh) saturation active at the paper's limits
@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 import esail_jax as es
-from esail_jax.tune import tune
+from esail_jax import tune
 
 
 def base_config(args, duration, save):

@@ -1,6 +1,6 @@
 """Tune the spin-plane offset at sail angle 30 deg to minimise nutation; sweep beside it.
 
-Objective (``esail_jax.tune.nutation``): RMS of the transverse hub rates
+Objective (``es.OBJECTIVES["nutation"]``): RMS of the transverse hub rates
 ``w_by``, ``w_bz`` over the run (mrad/s). Starting from Type I (offset
 -H/2 = -0.5 m) or Type III (+0.5 m), Adam moves ``attitude.spin_plane_offset``;
 a sweep of the objective over offsets in [-0.5, 0.5] m (one batched
@@ -26,8 +26,8 @@ import jax.numpy as jnp
 import numpy as np
 
 import esail_jax as es
-from esail_jax.gradients import observables_fn
-from esail_jax.tune import nutation, tune
+from esail_jax import observables_fn
+from esail_jax import OBJECTIVES, tune
 
 
 def base_config(args, offset):
@@ -66,7 +66,7 @@ def main():
     def sweep(f, xs):
         def one(x):
             v = {"attitude.spin_plane_offset": x}
-            return nutation(f(v), f.ts, f.params_for(v))
+            return OBJECTIVES["nutation"](f(v), f.ts, f.params_for(v))
         return jax.vmap(one)(xs)
 
     values = np.asarray(sweep(f, jnp.asarray(offsets)))

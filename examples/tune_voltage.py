@@ -2,7 +2,7 @@
 
 The light sail of ``examples/voltage_control.py`` (4 x 1 km, 0.3 kg remote
 units, no aux ring), on its orbit, commanded from 30 to 31 deg in a
-synthetic log-normal wind. Objective (``esail_jax.tune.sail_angle_tracking``):
+synthetic log-normal wind. Objective (``es.OBJECTIVES["sail_angle"]``):
 the RMS sail-angle error (deg) over the run. Tuned: ``voltage_control.gain``
 and ``voltage_control.margin`` with Adam, through the whole coupled
 simulation (checkpointed reverse mode), on wind seed 1. Then both the
@@ -24,7 +24,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 import esail_jax as es  # noqa: E402
-from esail_jax.tune import sail_angle_tracking, tune  # noqa: E402
+from esail_jax import OBJECTIVES, tune  # noqa: E402
 
 HAND = {"voltage_control.gain": 20.0, "voltage_control.margin": 0.2}
 """The hand-set law: full modulation beyond 2.9 deg of error, 20 % of the thrust held back."""
@@ -44,10 +44,10 @@ def rms_error(ds, cfg):
     """The objective of a finished run (deg)."""
     import jax.numpy as jnp
 
-    from esail_jax.model import model_from_config
+    from esail_jax import model_from_config
 
     obs = {"sail_angle": jnp.asarray(ds.sail_angle.values)}
-    return float(sail_angle_tracking(obs, jnp.asarray(ds.time.values), model_from_config(cfg).params))
+    return float(OBJECTIVES["sail_angle"](obs, jnp.asarray(ds.time.values), model_from_config(cfg).params))
 
 
 def main(argv=None):

@@ -31,9 +31,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 import esail_jax as es  # noqa: E402
-from esail_jax import environment  # noqa: E402
-from esail_jax.constants import AU, MU_SUN  # noqa: E402
-from esail_jax.model import model_from_config  # noqa: E402
+from esail_jax._model import environment  # noqa: E402
+from esail_jax._model.constants import AU, MU_SUN  # noqa: E402
+from esail_jax._model.model import model_from_config  # noqa: E402
 
 LIGHT = {
     "main_tether.count": 4, "main_tether.length": 1000.0, "main_tether.elements": 2, "aux_tether.enabled": False,

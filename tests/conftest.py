@@ -11,7 +11,7 @@ import pytest
 jax.config.update("jax_enable_x64", True)
 
 CACHE = os.path.join(tempfile.gettempdir(), f"esail-jax-tests-{os.environ.get('PYTEST_XDIST_TESTRUNUID', os.getpid())}")
-"""The persistent compilation cache of this run of the suite (esail_jax.compilation): empty at
+"""The persistent compilation cache of this run of the suite (esail_jax._runtime.compilation): empty at
 the start, so every run compiles what it first needs as a fresh machine does, and never the
 user's own cache. Set before esail_jax is imported, which reads it."""
 os.environ["ESAIL_JAX_CACHE"] = CACHE

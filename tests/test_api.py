@@ -7,7 +7,6 @@ import math
 import pathlib
 import subprocess
 import sys
-import types
 
 import jax
 import numpy as np
@@ -15,23 +14,57 @@ import pytest
 
 import esail_jax as es
 from esail_jax import config as C
-from esail_jax import integrate, precision
-from esail_jax.model import model_from_config
-from esail_jax.system import Params
+from esail_jax._solvers import integrate
+from esail_jax._runtime import precision
+from esail_jax._model.model import model_from_config
+from esail_jax._model.system import Params
 
 PACKAGE = pathlib.Path(es.__file__).parent
 
 
-def test_modules_are_not_shadowed_by_their_functions():
-    """``import esail_jax.sweep as m`` gives the module; ``es.sweep(...)`` still reads as a call."""
-    import esail_jax.simulate as sim
-    import esail_jax.sweep as m
-    import esail_jax.tune as tu
+def test_public_face_is_the_package_config_and_cli():
+    """``ls esail_jax``: the public modules are ``__init__``, ``config`` and ``cli``; the rest is private packages."""
+    public = sorted(p.name for p in PACKAGE.iterdir() if not p.name.startswith("_") and p.suffix == ".py")
+    assert public == ["cli.py", "config.py"]
+    packages = sorted(p.name for p in PACKAGE.iterdir() if p.is_dir() and (p / "__init__.py").exists())
+    assert packages == ["_config", "_drivers", "_io", "_model", "_runtime", "_solvers"]
 
-    for module, name in ((m, "sweep"), (sim, "simulate"), (tu, "tune")):
-        assert isinstance(module, types.ModuleType) and callable(module)
-        assert getattr(es, name) is module and callable(getattr(module, name))
-    assert m.plan_sweep is es.sweep.plan_sweep
+
+def _private_uses(path):
+    """``module: name`` for each private name of another esail_jax module that ``path`` imports or reads.
+
+    Imports (``from .system import _x``, relative ones resolved) and attribute
+    reads through an imported module (``config_mod._x``) both count; a
+    private *module* of a package (``from .. import _config``) does not.
+    """
+    import ast
+
+    tree = ast.parse(path.read_text())
+    parts = list(path.relative_to(PACKAGE.parent).with_suffix("").parts)
+    modules = {}  # local name -> the esail_jax module it is bound to
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom):
+            base = parts[: len(parts) - node.level] if node.level else []
+            module = ".".join(base + (node.module.split(".") if node.module else []))
+            if not module.startswith("esail_jax"):
+                continue
+            for alias in node.names:
+                target = PACKAGE.parent.joinpath(*module.split("."), alias.name)
+                if target.with_suffix(".py").exists() or (target / "__init__.py").exists():
+                    modules[alias.asname or alias.name] = f"{module}.{alias.name}"
+                elif alias.name.startswith("_") and not alias.name.startswith("__"):
+                    yield f"{module}: {alias.name}"
+    for node in ast.walk(tree):
+        if (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id in modules
+                and node.attr.startswith("_") and not node.attr.startswith("__")):
+            yield f"{modules[node.value.id]}: {node.attr}"
+
+
+def test_no_module_imports_another_modules_private_name():
+    """A name starting with ``_`` is used only in the module that defines it."""
+    offenders = [f"{path.relative_to(PACKAGE)} uses {use}" for path in PACKAGE.rglob("*.py")
+                 for use in _private_uses(path)]
+    assert not offenders, offenders
 
 
 def test_public_names_resolve():
@@ -50,7 +83,7 @@ def test_check_and_help_do_not_import_jax(tmp_path):
         "from esail_jax import cli\n"
         "try:\n    cli.main(['--help'])\nexcept SystemExit:\n    pass\n"
         f"assert cli.main(['check', {str(path)!r}]) == 0\n"
-        "print('jax' in sys.modules, 'esail_jax.system' in sys.modules)\n"
+        "print('jax' in sys.modules, 'esail_jax._model.system' in sys.modules)\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
     assert out.stdout.split()[-2:] == ["False", "False"], out.stdout
@@ -77,7 +110,7 @@ def test_plot_does_not_import_jax(tmp_path):
 
 
 def test_every_params_field_is_set_by_one_key_or_derived():
-    from esail_jax.solar_wind import TABLE_FIELDS
+    from esail_jax._model.solar_wind import TABLE_FIELDS
 
     fields = [f.name for f in Params.__dataclass_fields__.values() if f.name not in TABLE_FIELDS]
     mapped = [field for field, _ in C.PARAM_KEYS.values()]
@@ -149,14 +182,14 @@ def test_derived_parameters_follow_their_inputs():
 
 
 def test_diffeqsolve_is_called_from_one_module():
-    callers = sorted(p.name for p in PACKAGE.glob("*.py") if "diffeqsolve(" in p.read_text())
+    callers = sorted(p.name for p in PACKAGE.rglob("*.py") if "diffeqsolve(" in p.read_text())
     assert callers == ["integrate.py"]
 
 
 def test_status_table_is_shared():
-    import esail_jax.sweep as sw
+    from esail_jax._drivers.sweep import dataset
 
-    assert sw.STATUS is integrate.STATUS
+    assert dataset.STATUS is integrate.STATUS
     assert integrate.STATUS[0] == "ok" and {"slack", "constraint", "interrupted"} <= set(integrate.STATUS)
 
 

@@ -19,8 +19,8 @@ from hypothesis import strategies as st
 from esail_jax import config as C
 from esail_jax.cli import main
 
-import esail_jax.results as RESULTS
-import esail_jax.simulate as SIMULATE
+import esail_jax._io.results as RESULTS
+import esail_jax._drivers.simulate as SIMULATE
 
 
 @pytest.fixture(autouse=True)

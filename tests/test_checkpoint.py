@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 
 import esail_jax as es
-from esail_jax.results import load_checkpoint
-from esail_jax.simulate import resume
+from esail_jax._io.results import load_checkpoint
+from esail_jax._drivers.simulate import resume
 from sails import small_sail
 
 N_SAVES = 41
@@ -75,7 +75,7 @@ def test_save_windows_keep_every_saved_time_once(uninterrupted, monkeypatch):
     controller restarts at 20 s only, so the integer times agree with the
     chunked run to the tolerance, as in the test above.
     """
-    monkeypatch.setattr("esail_jax.simulate.SAVE_WINDOW", N_SAVES)
+    monkeypatch.setattr("esail_jax._drivers.simulate.SAVE_WINDOW", N_SAVES)
     fine = es.simulate(_config(**{"output.save_interval": 0.5, "output.checkpoint_interval": None}))
     assert fine.attrs["status"] == "ok"
     np.testing.assert_array_equal(fine.time.values, 0.5 * np.arange(81))
@@ -124,4 +124,4 @@ def test_signal_stops_a_run_within_seconds(sig, tmp_path):
         assert ds.attrs["status"] == "interrupted" and ds.sizes["time"] > 1
         assert float(ds.time[-1]) <= t_stop < float(ds.time[-1]) + 10.0 < 40000.0
         np.testing.assert_array_equal(ds.time.values, part.time.values)
-    assert not [f for f in os.listdir(tmp_path) if f.startswith(".esail-")]  # no half-written temporaries
+    assert not [f for f in os.listdir(tmp_path) if f.endswith(".tmp")]  # no half-written temporaries

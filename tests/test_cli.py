@@ -85,11 +85,11 @@ def test_bad_set_syntax(good_toml, capsys, override):
 
 def test_run_with_missing_output_directory_fails_before_simulating(tmp_path, capsys):
     target = tmp_path / "missing" / "run.nc"
-    imported_before = "esail_jax.simulate" in sys.modules
+    imported_before = "esail_jax._drivers.simulate" in sys.modules
     rc = main(["run", "-o", str(target), "--no-progress"])
     _assert_user_error(capsys, rc, "cannot write output", str(target))
     assert not target.exists() and not target.parent.exists()
-    assert ("esail_jax.simulate" in sys.modules) == imported_before
+    assert ("esail_jax._drivers.simulate" in sys.modules) == imported_before
 
 
 def test_run_bad_config_fails_before_simulating(tmp_path, capsys):
@@ -111,13 +111,13 @@ def fake_engine(monkeypatch):
     def write_dataset(ds, path):
         Path(path).write_text("netcdf")
 
-    simulate_mod = types.ModuleType("esail_jax.simulate")
+    simulate_mod = types.ModuleType("esail_jax._drivers.simulate")
     simulate_mod.simulate = simulate
-    results_mod = types.ModuleType("esail_jax.results")
+    results_mod = types.ModuleType("esail_jax._io.results")
     results_mod.write_dataset = write_dataset
     results_mod.summary = lambda ds: f"summary: {ds.attrs['status']}"
-    monkeypatch.setitem(sys.modules, "esail_jax.simulate", simulate_mod)
-    monkeypatch.setitem(sys.modules, "esail_jax.results", results_mod)
+    monkeypatch.setitem(sys.modules, "esail_jax._drivers.simulate", simulate_mod)
+    monkeypatch.setitem(sys.modules, "esail_jax._io.results", results_mod)
     return calls
 
 
@@ -171,7 +171,7 @@ def _python(tmp_path, *args):
 
 def test_run_output_check_precedes_the_simulation(tmp_path):
     script = (
-        "import sys; import esail_jax.simulate as s; "
+        "import sys; import esail_jax._drivers.simulate as s; "
         "s.simulate = lambda *a, **k: sys.exit(99); "
         "from esail_jax.cli import main; "
         "sys.exit(main(['run', '-o', 'missing/run.nc']))"

@@ -15,13 +15,14 @@ import pytest
 from allpairspy import AllPairs
 
 import esail_jax as es
-from esail_jax import integrate, rosenbrock, simulate
+from esail_jax._solvers import integrate, rosenbrock
+from esail_jax._drivers import simulate
 from esail_jax.config import ConfigError
-from esail_jax.deployment import deployment_segments, first_system
-from esail_jax.dynamics import vector_field
-from esail_jax.model import model_from_config
-from esail_jax.observables import observe
-from esail_jax.system import assemble
+from esail_jax._model.deployment import deployment_segments, first_system
+from esail_jax._model.dynamics import vector_field
+from esail_jax._model.model import model_from_config
+from esail_jax._model.observables import observe
+from esail_jax._model.system import assemble
 from sails import TINY_COMBINATIONS
 
 SWITCHES = {
@@ -44,7 +45,7 @@ SWITCHES = {
 }
 """Each switch that selects code and the values it takes (gravity, thrust and temperature scaling
 are traced parameters, but ride along at no extra cost). Of the methods, one of each kind of code
-path: the adaptive classical RK4 (esail_jax.rk4), a Rosenbrock-W method (ros34pw3 is ros34pw2's
+path: the adaptive classical RK4 (esail_jax._solvers.rk4), a Rosenbrock-W method (ros34pw3 is ros34pw2's
 code) and 'auto', which runs dopri8 (a diffrax tableau, as are tsit5 and the others) wherever
 the case pairs it with an unstretched start, a deployment or hub control, and rk4 elsewhere."""
 

@@ -1,4 +1,4 @@
-"""Compiling once (esail_jax.compilation): the persistent cache, its setting, and what keeps a solve cacheable."""
+"""Compiling once (esail_jax._runtime.compilation): the persistent cache, its setting, and what keeps a solve cacheable."""
 
 import json
 import os
@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 import esail_jax as es
-from esail_jax import compilation
-from esail_jax.integrate import Controls, SolverOptions, integrate
+from esail_jax._runtime import compilation
+from esail_jax._solvers.integrate import Controls, SolverOptions, integrate
 from sails import small_sail
 
 CHILD = """

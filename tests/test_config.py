@@ -199,8 +199,8 @@ def test_fixed_step_only_methods_are_those_without_an_error_estimate():
     import diffrax
     import jax.numpy as jnp
 
-    from esail_jax import rosenbrock
-    from esail_jax.integrate import SOLVERS
+    from esail_jax._solvers import rosenbrock
+    from esail_jax._solvers.integrate import SOLVERS
 
     refused = set()
     for name, cls in SOLVERS.items():

@@ -33,12 +33,12 @@ import numpy as np
 import pytest
 
 import esail_jax as es
-from esail_jax import initial
-from esail_jax.dynamics import State, evaluate
-from esail_jax.observables import angular_momentum
-from esail_jax.model import model_from_config
-from esail_jax.simulate import solve
-from esail_jax.system import assemble
+from esail_jax._model import initial
+from esail_jax._model.dynamics import State, evaluate
+from esail_jax._model.observables import angular_momentum
+from esail_jax._model.model import model_from_config
+from esail_jax._drivers.simulate import solve
+from esail_jax._model.system import assemble
 
 N_SAVES = 201
 W0, W_DES = 0.2, 0.22
@@ -519,7 +519,7 @@ def test_modes_select_the_actuators(cfg, y0):
 def test_a_new_gain_value_does_not_recompile(cfg, y0, windowed):
     """A second run of the same structure with new gains, limits and window reuses the compiled solve.
 
-    Checks the jit cache of :func:`esail_jax.simulate.solve` (one entry per
+    Checks the jit cache of :func:`esail_jax._drivers.simulate.solve` (one entry per
     trace) and that the new values took effect.
     """
     _, _, obs_a, _ = windowed

@@ -13,11 +13,11 @@ import numpy as np
 import pytest
 
 import esail_jax as es
-from esail_jax import dynamics, hub, initial, observables
-from esail_jax.dynamics import State
-from esail_jax.deployment import deployment_length, deployment_segments, insert_node, reel_stop, settled_system
-from esail_jax.model import model_from_config
-from esail_jax.system import assemble, hub_block, hub_rows, nodes
+from esail_jax._model import dynamics, hub, initial, observables
+from esail_jax._model.dynamics import State
+from esail_jax._model.deployment import deployment_length, deployment_segments, insert_node, reel_stop, settled_system
+from esail_jax._model.model import model_from_config
+from esail_jax._model.system import assemble, hub_block, hub_rows, nodes
 
 L0, L1, SPEED, START, DURATION = 100.0, 300.0, 1.0, 5.0, 215.0
 

@@ -6,8 +6,8 @@ from pathlib import Path
 import pytest
 
 from esail_jax import config as C
-from esail_jax import docs
-from esail_jax.variables import DESCRIPTIONS, DIMS, UNITS
+from esail_jax._io import docs
+from esail_jax._io.variables import DESCRIPTIONS, DIMS, UNITS
 
 REPO = Path(__file__).resolve().parents[1]
 DOCS = REPO / "docs"
@@ -16,7 +16,7 @@ DOCS = REPO / "docs"
 @pytest.mark.parametrize("name", sorted(docs.GENERATED))
 def test_generated_page_is_up_to_date(name):
     on_disk = (DOCS / name).read_text(encoding="utf-8")
-    assert on_disk == docs.GENERATED[name](), f"docs/{name} is stale: run python -m esail_jax.docs"
+    assert on_disk == docs.GENERATED[name](), f"docs/{name} is stale: run python -m esail_jax._io.docs"
 
 
 def _rows(text):
@@ -136,3 +136,42 @@ def test_conclusions_page_numbers_come_from_todays_example_cases():
     changed = sorted(k for k, v in pc.fingerprints().items() if recorded.get(k) != v)
     assert not changed, (f"the configurations of {changed} changed since docs/conclusions.md was made: "
                          "rerun python examples/paper_conclusions.py")
+
+
+PACKAGE = REPO / "esail_jax"
+PRIVATE = ("_config", "_runtime", "_model", "_solvers", "_drivers", "_io")
+
+
+def _architecture_table():
+    """Every module docs/architecture.md's table names, as a path relative to esail_jax/."""
+    named, package = set(), None
+    for line in (DOCS / "architecture.md").read_text(encoding="utf-8").splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")] if line.startswith("| ") else []
+        if len(cells) < 3 or not cells[1].startswith("`"):
+            continue
+        package = cells[0].strip("`") or package
+        for module in re.findall(r"`([\w/]+\.py)`", cells[1]):
+            named.add(f"{package}/{module}")
+    return named
+
+
+def test_architecture_names_every_module_and_only_modules_that_exist():
+    """The table of docs/architecture.md and ``ls -R esail_jax`` list the same modules."""
+    on_disk = {str(p.relative_to(PACKAGE)) for p in PACKAGE.rglob("*.py")
+               if p.name != "__init__.py" and p.relative_to(PACKAGE).parts[0] in PRIVATE}
+    named = _architecture_table()
+    assert named - on_disk == set(), f"named in architecture.md but missing: {sorted(named - on_disk)}"
+    assert on_disk - named == set(), f"modules architecture.md does not name: {sorted(on_disk - named)}"
+
+
+def test_module_paths_in_the_docs_exist():
+    """Every ``_package/module`` a page of docs/ or the README names is a module or package of the tree."""
+    missing = []
+    for page in [*DOCS.glob("*.md"), REPO / "README.md"]:
+        text = page.read_text(encoding="utf-8")
+        for package, rest in re.findall(r"(?<![\w.])(" + "|".join(PRIVATE) + r")/([\w/]+)", text):
+            path = PACKAGE / package / rest
+            stem = path.with_suffix("") if path.suffix == ".py" else path
+            if not (stem.with_suffix(".py").exists() or (stem / "__init__.py").exists()):
+                missing.append(f"{page.name}: {package}/{rest}")
+    assert not missing, missing

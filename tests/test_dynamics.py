@@ -14,13 +14,13 @@ import numpy as np
 import pytest
 
 import esail_jax as es
-from esail_jax import environment, initial
-from esail_jax.constants import AU, MU_SUN
-from esail_jax.dynamics import State
-from esail_jax.observables import observe
-from esail_jax.model import model_from_config
-from esail_jax.simulate import solve
-from esail_jax.system import assemble
+from esail_jax._model import environment, initial
+from esail_jax._model.constants import AU, MU_SUN
+from esail_jax._model.dynamics import State
+from esail_jax._model.observables import observe
+from esail_jax._model.model import model_from_config
+from esail_jax._drivers.simulate import solve
+from esail_jax._model.system import assemble
 from sails import small_sail
 
 N_SAVES = 41  # every test uses this many saved times: one compile per structure

@@ -1,4 +1,4 @@
-"""Numerical-failure checks of :func:`esail_jax.simulate` (esail_jax.failures): slack main
+"""Numerical-failure checks of :func:`esail_jax._drivers.simulate` (esail_jax._drivers.failures): slack main
 tether, constraint residual above tolerance, stop or flag.
 
 Every run uses the structure and number of saved times of tests/test_dynamics.py
@@ -21,8 +21,8 @@ import pytest
 import xarray as xr
 
 import esail_jax as es
-from esail_jax import initial
-from esail_jax.dynamics import State
+from esail_jax._model import initial
+from esail_jax._model.dynamics import State
 from sails import small_sail
 
 N_SAVES = 41
@@ -140,7 +140,7 @@ def test_a_solve_that_makes_no_progress_fails_the_run(start, monkeypatch):
     the run fails there instead, keeping what it saved."""
     import equinox as eqx
 
-    from esail_jax import simulate as simulate_module
+    from esail_jax._drivers import simulate as simulate_module
 
     real, calls = simulate_module.solve, []
 

@@ -16,7 +16,7 @@ vmapped call per start (one compile each).
   (7.0e-7) matches no difference quotient, and those do not settle either
   (1.8e-6 here, 2.1e-8 from unbatched solves with the same step): the
   discrete solution is not differentiable there, which is why
-  :func:`esail_jax.gradients.warn_slack` warns. Asserted: off by > 10 %.
+  :func:`esail_jax._drivers.gradients.warn_slack` warns. Asserted: off by > 10 %.
 """
 
 import warnings
@@ -28,7 +28,7 @@ import numpy as np
 import pytest
 
 import esail_jax as es
-from esail_jax.gradients import SlackCrossingWarning, observables_fn, slack_message, warn_slack
+from esail_jax._drivers.gradients import SlackCrossingWarning, observables_fn, slack_message, warn_slack
 
 KEYS = ("control.gain_hub", "main_tether.length")
 H_REL = 1e-4

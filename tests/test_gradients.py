@@ -31,7 +31,7 @@ import pytest
 import esail_jax as es
 from esail_jax import cli
 from esail_jax.config import ConfigError
-from esail_jax.gradients import observables_fn, parse_observable, sensitivity
+from esail_jax._drivers.gradients import observables_fn, parse_observable, sensitivity
 from sails import TINY_GRADIENT, tiny_gradient_sail
 
 TINY = {**TINY_GRADIENT, "attitude.configuration": "III", "control.gain_hub": 10.0, "control.gain_remote": 10.0,

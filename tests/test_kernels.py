@@ -14,10 +14,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from esail_jax import dynamics, environment, hub, initial, system, tether
-from esail_jax.constants import AU, ELEMENTARY_CHARGE, MU_SUN, PROTON_MASS, VACUUM_PERMITTIVITY
-from esail_jax.smallops import small_matmul
-from esail_jax.system import Params, Structure
+from esail_jax._model import dynamics, environment, hub, initial, system, tether
+from esail_jax._model.constants import AU, ELEMENTARY_CHARGE, MU_SUN, PROTON_MASS, VACUUM_PERMITTIVITY
+from esail_jax._model.smallops import small_matmul
+from esail_jax._model.system import Params, Structure
 
 EPS = np.finfo(np.float64).eps  # 2.2e-16
 
@@ -816,10 +816,10 @@ def test_kernels_broadcast_over_tethers_and_elements():
 
 def test_kernels_are_float64_without_prior_x64():
     """Importing an esail_jax kernel in a fresh process (x64 not enabled beforehand) turns
-    float64 on (esail_jax.precision), so a kernel called with Python floats returns float64."""
+    float64 on (esail_jax._runtime.precision), so a kernel called with Python floats returns float64."""
     code = (
         "import jax\n"
-        "from esail_jax import tether\n"
+        "from esail_jax._model import tether\n"
         "print(tether.mass_matrix(1.0, 2.0, False).dtype, jax.config.jax_enable_x64)\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)

@@ -15,11 +15,11 @@ import numpy as np
 import pytest
 import xarray as xr
 
-import esail_jax.plot as ep
+import esail_jax._io.plot as ep
 from esail_jax.cli import main
 from esail_jax.config import Config
-from esail_jax.variables import DIMS
-from esail_jax.results import to_dataset, write_dataset
+from esail_jax._io.variables import DIMS
+from esail_jax._io.results import to_dataset, write_dataset
 
 REPO = Path(__file__).resolve().parents[1]
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -86,7 +86,7 @@ def test_figure_set_writes_one_png_per_figure_and_an_overview(run, tmp_path):
     assert names == BASE_FIGURES | {"overview"}  # no control effort, no deployment in this run
     for p in paths:
         assert p.parent == out and p.read_bytes()[:8] == PNG and p.stat().st_size > 1000
-    assert not list(out.glob(".esail-*"))  # no temporary files left behind
+    assert not list(out.glob(".*.tmp"))  # no temporary files left behind
 
 
 def test_figures_build_without_pyplot_or_a_gui_backend(run):

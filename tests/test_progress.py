@@ -1,8 +1,8 @@
-"""The run's progress bar (esail_jax.progress), fed the step counts after each segment of a run."""
+"""The run's progress bar (esail_jax._runtime.progress), fed the step counts after each segment of a run."""
 
 import io
 
-from esail_jax.progress import StepBar
+from esail_jax._runtime.progress import StepBar
 
 
 def _bar(monkeypatch, **kw):

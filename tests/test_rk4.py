@@ -11,7 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from esail_jax.rk4 import RK4
+from esail_jax._solvers.rk4 import RK4
 from test_rosenbrock import _oscillator  # the driven van der Pol oscillator the W-methods' order test uses
 
 

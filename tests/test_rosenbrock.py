@@ -13,12 +13,13 @@ import numpy as np
 import pytest
 
 import esail_jax as es
-from esail_jax import initial, rosenbrock, stiffness, tether
-from esail_jax.dynamics import State
-from esail_jax.gradients import observables_fn
-from esail_jax.model import model_from_config
-from esail_jax.simulate import solve
-from esail_jax.system import Segment, assemble
+from esail_jax._model import initial, stiffness, tether
+from esail_jax._solvers import rosenbrock
+from esail_jax._model.dynamics import State
+from esail_jax._drivers.gradients import observables_fn
+from esail_jax._model.model import model_from_config
+from esail_jax._drivers.simulate import solve
+from esail_jax._model.system import Segment, assemble
 from sails import small_sail, tiny_gradient_sail
 
 N_SAVES = 13

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 import esail_jax as es
-from esail_jax.tune import read_history
+from esail_jax._drivers.tune import read_history
 from sails import TINY_GRADIENT, small_sail
 
 pytestmark = pytest.mark.slow

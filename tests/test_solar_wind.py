@@ -1,4 +1,4 @@
-"""Solar wind that varies in time (esail_jax.solar_wind): the series reader, the seeded
+"""Solar wind that varies in time (esail_jax._model.solar_wind): the series reader, the seeded
 synthetic series and its statistics, the interpolation, and gradients of voltage-law
 gains and wind parameters against finite differences.
 """
@@ -12,13 +12,13 @@ import pytest
 import xarray as xr
 
 import esail_jax as es
-from esail_jax import initial, solar_wind
+from esail_jax._model import initial, solar_wind
 from esail_jax.cli import main
 from esail_jax.config import ConfigError
-from esail_jax.dynamics import evaluate
-from esail_jax.gradients import observables_fn
-from esail_jax.model import model_from_config
-from esail_jax.system import assemble
+from esail_jax._model.dynamics import evaluate
+from esail_jax._drivers.gradients import observables_fn
+from esail_jax._model.model import model_from_config
+from esail_jax._model.system import assemble
 from sails import tiny_gradient_sail
 
 HEADER = "time [h],speed [km/s],density [cm^-3],temperature [K]"

@@ -3,13 +3,12 @@ each kind of case gets, that the run, the summary and `esail check` say so, that
 where the axial waves ring is warned about, and that the choice keeps a ringing sail's energy where
 RK4 at the old default loses it."""
 
-import numpy as np
 import pytest
 
 import esail_jax as es
 from esail_jax.cli import main
 from esail_jax.config import RINGING_TOLERANCE, TOLERANCE, solver_choice
-from esail_jax.model import model_from_config
+from esail_jax._model.model import model_from_config
 
 
 def _cfg(**changes):

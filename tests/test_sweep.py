@@ -1,4 +1,4 @@
-"""Batched sweeps (esail_jax.sweep): validation, batching, devices, a Dask cluster, the CLI.
+"""Batched sweeps (esail_jax._drivers.sweep): validation, batching, devices, a Dask cluster, the CLI.
 
 One small structure (3 tethers x 2 elements, 200 m, aux ring, Tsit5, 2 s)
 and one block shape (``CHUNK`` members) are shared by every test, so the
@@ -22,7 +22,9 @@ import pytest
 import xarray as xr
 
 import esail_jax as es
-import esail_jax.sweep as sw
+from esail_jax._drivers.sweep import block as sweep_block
+from esail_jax._drivers.sweep import dataset as sweep_dataset
+from esail_jax._drivers.sweep import devices as sweep_devices
 from esail_jax.cli import main
 from esail_jax.config import ConfigError
 
@@ -46,7 +48,7 @@ def cfg():
 @pytest.fixture(scope="module")
 def result(cfg):
     """6 members (3 angles x 2 spin rates) in blocks of 4: the second block is padded."""
-    return sw.sweep(cfg, VARY, chunk_size=CHUNK, devices=jax.local_devices()[:1])
+    return es.sweep(cfg, VARY, chunk_size=CHUNK, devices=jax.local_devices()[:1])
 
 
 # --------------------------------------------------------------------------
@@ -58,8 +60,8 @@ def no_compile(monkeypatch):
     def refuse(*a, **k):
         raise AssertionError("compiled before validating")
 
-    monkeypatch.setattr(sw, "solve_block", refuse)
-    monkeypatch.setattr(sw, "_sharded", refuse)
+    monkeypatch.setattr(sweep_devices, "solve_block", refuse)
+    monkeypatch.setattr(sweep_devices, "_sharded", refuse)
 
 
 @pytest.mark.parametrize(
@@ -82,49 +84,49 @@ def no_compile(monkeypatch):
 )
 def test_bad_sweep_refused_before_compiling(cfg, no_compile, vary, fragments):
     with pytest.raises(ConfigError) as err:
-        sw.sweep(cfg, vary)
+        es.sweep(cfg, vary)
     for fragment in fragments:
         assert fragment in str(err.value), str(err.value)
 
 
 def test_zip_needs_equal_lengths(cfg, no_compile):
     with pytest.raises(ConfigError, match="hub.mass has 2, hub.radius has 3"):
-        sw.sweep(cfg, {"hub.mass": [1.0, 2.0], "hub.radius": [1.0, 2.0, 3.0]}, zip=True)
+        es.sweep(cfg, {"hub.mass": [1.0, 2.0], "hub.radius": [1.0, 2.0, 3.0]}, zip=True)
 
 
 def test_cross_key_checks_apply_per_member(cfg, no_compile):
     # control.stop < control.start is only wrong in combination: member 1 of the zip.
     with pytest.raises(ConfigError, match=r"control.stop = 1.0.*sweep member 1"):
-        sw.sweep(cfg, {"control.start": [0.0, 1.5], "control.stop": [1.0, 1.0]}, zip=True)
+        es.sweep(cfg, {"control.start": [0.0, 1.5], "control.stop": [1.0, 1.0]}, zip=True)
 
 
 def test_plan_product_order_and_zip(cfg):
-    plan = sw.plan_sweep(cfg, VARY)
+    plan = es.plan_sweep(cfg, VARY)
     assert plan.values == tuple((a, w) for a in VARY["attitude.sail_angle_deg"] for w in VARY["hub.spin_rate"])
     np.testing.assert_array_equal(plan.params.spin_rate, [0.004, 0.006] * 3)
     np.testing.assert_allclose(plan.params.sail_angle, np.radians([0, 0, 20, 20, 40, 40]), rtol=0, atol=1e-15)
-    zipped = sw.plan_sweep(cfg, {"hub.mass": [1.0, 2.0], "hub.radius": [3.0, 4.0]}, zip=True)
+    zipped = es.plan_sweep(cfg, {"hub.mass": [1.0, 2.0], "hub.radius": [3.0, 4.0]}, zip=True)
     assert zipped.values == ((1.0, 3.0), (2.0, 4.0))
 
 
 def test_memory_budget_sets_chunk(cfg):
-    plan = sw.plan_sweep(cfg, {"hub.mass": list(np.linspace(500.0, 1500.0, 40))})
-    one = sw.member_bytes(plan.structure, len(plan.ts))
-    assert sw._chunk_size(plan, None, 10.5 * one, 1) == 10
-    assert sw._chunk_size(plan, None, None, 4) == 10  # 40 members over 4 devices
+    plan = es.plan_sweep(cfg, {"hub.mass": list(np.linspace(500.0, 1500.0, 40))})
+    one = sweep_devices.member_bytes(plan.structure, len(plan.ts))
+    assert sweep_devices.block_size(plan, None, 10.5 * one, 1) == 10
+    assert sweep_devices.block_size(plan, None, None, 4) == 10  # 40 members over 4 devices
     with pytest.raises(ConfigError, match="memory_budget"):
-        sw._chunk_size(plan, None, 0.5 * one, 1)
+        sweep_devices.block_size(plan, None, 0.5 * one, 1)
 
 
 def test_status_masking_per_member(cfg):
     """Synthetic block outputs: each member truncated (NaN) after its own t_end, statuses mapped."""
-    plan = sw.plan_sweep(cfg, {"hub.mass": [100.0, 200.0, 300.0, 400.0]})
+    plan = es.plan_sweep(cfg, {"hub.mass": [100.0, 200.0, 300.0, 400.0]})
     t = len(plan.ts)
     obs = {"energy": np.ones((4, t)), "thrust_b": np.ones((4, t, 3))}
     obs["energy"][3, 2] = np.nan  # member 3: ok from the solver, non-finite observable at ts[2]
     t_end = np.array([2.0, 1.0, 0.7, 2.0])
     codes = np.array([0, 1, 2, 0])
-    ds = sw._dataset(plan, sw.BlockResult(obs, t_end, codes, np.full(4, 9)), 4, 1, 0.0)
+    ds = sweep_dataset.sweep_dataset(plan, sweep_block.BlockResult(obs, t_end, codes, np.full(4, 9)), 4, 1, 0.0)
     assert list(ds.status.values) == ["ok", "max_steps", "nonfinite", "nonfinite"]
     kept = np.isfinite(ds.energy.values).sum(axis=1)
     assert list(kept) == [t, 3, 2, 2]  # ts = 0, 0.5, ..., 2.0
@@ -144,7 +146,7 @@ def test_dataset_layout(result, cfg):
     assert ds.thrust_b.dims == ("sweep", "time", "axis")
     assert list(ds.status.values) == ["ok"] * 6
     np.testing.assert_allclose(ds.t_end.values, 2.0, rtol=1e-12)
-    assert json.loads(ds.attrs["vary"]) == {k: [r[i] for r in sw.plan_sweep(cfg, VARY).values]
+    assert json.loads(ds.attrs["vary"]) == {k: [r[i] for r in es.plan_sweep(cfg, VARY).values]
                                             for i, k in enumerate(VARY)}
     assert ds.attrs["chunk_size"] == CHUNK and ds.attrs["mode"] == "shared"
     assert ds.attrs["method"] == "tsit5" and ds.attrs["method_reason"].startswith("as set by")
@@ -174,7 +176,7 @@ def test_member_matches_single_run(result, cfg):
 
 def test_results_depend_only_on_the_block(result, cfg):
     """Members 4, 5 (block 2, padded) swept alone give bitwise the same numbers: padding never leaks."""
-    alone = sw.sweep(cfg, {"attitude.sail_angle_deg": [40.0], "hub.spin_rate": [0.004, 0.006]},
+    alone = es.sweep(cfg, {"attitude.sail_angle_deg": [40.0], "hub.spin_rate": [0.004, 0.006]},
                      chunk_size=CHUNK, devices=jax.local_devices()[:1])
     for name in SMOOTH:
         np.testing.assert_array_equal(alone[name].values, result[name].values[4:], err_msg=name)
@@ -182,17 +184,17 @@ def test_results_depend_only_on_the_block(result, cfg):
 
 def test_failed_member_does_not_lose_the_others(result, cfg):
     """A member whose tether stiffness is NaN (injected past validation) is frozen; the others finish."""
-    plan = sw.plan_sweep(cfg, {"attitude.sail_angle_deg": [0.0, 20.0, 40.0, 0.0]})
+    plan = es.plan_sweep(cfg, {"attitude.sail_angle_deg": [0.0, 20.0, 40.0, 0.0]})
     stiffness = np.array(plan.params.main_youngs_modulus)
     stiffness[1] = np.nan
     params = eqx.tree_at(lambda p: p.main_youngs_modulus, plan.params, stiffness)
-    starts = sw.block_starts(plan.structure, plan.options, params, plan.controls)
-    out = jax.tree.map(np.asarray, sw.solve_block(plan.structure, plan.options, "shared", params, plan.controls,
+    starts = sweep_block.block_starts(plan.structure, plan.options, params, plan.controls)
+    out = jax.tree.map(np.asarray, sweep_block.solve_block(plan.structure, plan.options, "shared", params, plan.controls,
                                                   jnp.asarray(plan.ts), starts))
     t_end, codes = out.t_end, out.code
     assert list(codes) == [0, 2, 0, 0]
     assert t_end[1] < 1e-6 and np.all(t_end[[0, 2, 3]] == 2.0)
-    ds = sw._dataset(plan, out, CHUNK, 1, 0.0)
+    ds = sweep_dataset.sweep_dataset(plan, out, CHUNK, 1, 0.0)
     assert list(ds.status.values) == ["ok", "nonfinite", "ok", "ok"]
     assert np.isnan(ds.energy.values[1, 1:]).all()
     # The survivors still agree with the clean sweep to the integration tolerance (their steps differ).
@@ -212,7 +214,7 @@ def test_slack_member_is_reported_slack(result, cfg):
     while the spinning ones are taut from the first save on (tension ~6e-4 N at 0.5 s). Same block
     shape as the module sweep, so nothing compiles anew."""
     still = cfg.replace(**{"solver.slack_time": 0.75, "environment.thrust": False, "environment.gravity": False})
-    ds = sw.sweep(still, {"hub.spin_rate": [0.004, 0.0, 0.006, 0.0]}, chunk_size=CHUNK)
+    ds = es.sweep(still, {"hub.spin_rate": [0.004, 0.0, 0.006, 0.0]}, chunk_size=CHUNK)
     assert list(ds.status.values) == ["ok", "slack", "ok", "slack"]
     for i in (1, 3):
         msg = ds.message.values[i]
@@ -240,10 +242,9 @@ _MULTI = textwrap.dedent("""
     import os, sys
     import jax
     import esail_jax as es
-    import esail_jax.sweep as sw
     assert len(jax.local_devices()) == 4, jax.local_devices()
     cfg = es.default_config().replace(**{base!r})
-    ds = sw.sweep(cfg, {vary!r}, chunk_size={chunk})
+    ds = es.sweep(cfg, {vary!r}, chunk_size={chunk})
     assert ds.attrs["devices"] == 4
     es.write_dataset(ds, sys.argv[1])
 """)
@@ -273,11 +274,10 @@ _EQUILIBRIUM = textwrap.dedent("""
     import jax
     import numpy as np
     import esail_jax as es
-    import esail_jax.sweep as sw
-    assert sw.use_cpu_cores(2) == 2
+    assert es.use_cpu_cores(2) == 2
     assert len(jax.local_devices()) == 2, jax.local_devices()
     cfg = es.default_config().replace(**{base!r})
-    ds = sw.sweep(cfg, {{"attitude.sail_angle_deg": [0.0, 20.0, 30.0, 40.0]}}, chunk_size=2)
+    ds = es.sweep(cfg, {{"attitude.sail_angle_deg": [0.0, 20.0, 30.0, 40.0]}}, chunk_size=2)
     assert ds.attrs["devices"] == 2
     assert list(ds.status.values) == ["ok"] * 4, ds.status.values
     start = ds["tension_main"].values[:, 0]
@@ -310,7 +310,7 @@ def test_local_dask_cluster_equals_in_process(result, cfg):
     with distributed.LocalCluster(processes=True, n_workers=2, threads_per_worker=1,
                                   dashboard_address=None, host="127.0.0.1") as cluster, \
             distributed.Client(cluster) as client:
-        ds = sw.sweep(cfg, VARY, chunk_size=CHUNK, cluster=client)
+        ds = es.sweep(cfg, VARY, chunk_size=CHUNK, cluster=client)
     assert ds.attrs["devices"] == 2
     for name in SMOOTH:
         np.testing.assert_array_equal(ds[name].values, result[name].values, err_msg=name)
@@ -392,10 +392,10 @@ def test_cli_sweep_writes_the_dataset(base_toml, tmp_path, capsys, result):
 
 def test_independent_mode_traces_to_the_same_layout(cfg):
     """mode='independent' (vmap of the single-run solve): traced only (a compile would cost ~20 s)."""
-    plan = sw.plan_sweep(cfg, {"solver.rtol": [1e-6, 1e-7, 1e-8, 1e-7]}, mode="independent")
-    shapes = jax.eval_shape(lambda p, c: sw._block(plan.structure, plan.options, "independent", p, c,
+    plan = es.plan_sweep(cfg, {"solver.rtol": [1e-6, 1e-7, 1e-8, 1e-7]}, mode="independent")
+    shapes = jax.eval_shape(lambda p, c: sweep_block.block(plan.structure, plan.options, "independent", p, c,
                                                    jnp.asarray(plan.ts),
-                                                   sw.block_starts(plan.structure, plan.options, p, c)),
+                                                   sweep_block.block_starts(plan.structure, plan.options, p, c)),
                             plan.params, plan.controls)
     assert shapes.t_end.shape == shapes.code.shape == shapes.steps.shape == (4,)
     assert shapes.observables["thrust_b"].shape == (4, len(plan.ts), 3)

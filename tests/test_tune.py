@@ -17,7 +17,7 @@ import pytest
 import esail_jax as es
 from esail_jax import cli
 from esail_jax.config import ConfigError, load_config
-from esail_jax.tune import OBJECTIVES, read_history, tune
+from esail_jax._drivers.tune import OBJECTIVES, read_history, tune
 from sails import TINY_GRADIENT
 
 TINY = {**TINY_GRADIENT, "control.gain_hub": 2.0, "control.gain_remote": 2.0,
@@ -127,7 +127,7 @@ def test_api_bad_input(tiny):
 def test_bounded_keys_stay_inside_their_range():
     # voltage_control.margin is in [0, 0.5]: a logistic through its start, never past a bound;
     # an unbounded positive gain stays log-parametrised (a relative step)
-    from esail_jax.tune import _Problem, _scales
+    from esail_jax._drivers.tune import _Problem, _scales
 
     cfg = es.default_config()
     keys = ("voltage_control.margin", "control.gain_hub")

@@ -1,4 +1,4 @@
-"""Per-tether voltage laws (esail_jax.voltage) and hub nutation damping.
+"""Per-tether voltage laws (esail_jax._model.voltage) and hub nutation damping.
 
 The physics asserted: eq. (28)'s voltage dependence per tether, its exact
 inversion from a thrust fraction, the Toivanen-Janhunen law turning the
@@ -13,11 +13,11 @@ import numpy as np
 import pytest
 
 import esail_jax as es
-from esail_jax import environment, hub, initial, voltage
-from esail_jax.constants import ELEMENTARY_CHARGE, MU_SUN, PROTON_MASS
-from esail_jax.dynamics import evaluate
-from esail_jax.model import model_from_config
-from esail_jax.system import assemble
+from esail_jax._model import environment, hub, initial, voltage
+from esail_jax._model.constants import ELEMENTARY_CHARGE, MU_SUN, PROTON_MASS
+from esail_jax._model.dynamics import evaluate
+from esail_jax._model.model import model_from_config
+from esail_jax._model.system import assemble
 
 V0, SPEED, DENSITY, TEMP, WIRE = 2.0e4, 4.0e5, 7.3e6, 12.0, 3.69e-5
 
@@ -203,19 +203,19 @@ def test_nutation_damping_torque_is_across_the_hub_axis():
     frame = hub.frame(y0.q[:, :4], system.d)
     omega = frame[:, 0] * 0.004 + frame[:, 1] * 1e-4
     qd = y0.qd.at[:, :4].set(initial.rigid_velocity(y0.q[:, :4], omega))
-    ev = evaluate(0.0, es.dynamics.State(y0.q, qd), system)
+    ev = evaluate(0.0, es.State(y0.q, qd), system)
     w = hub.angular_velocity(ev.hub, ev.hub_rate, system.d)
     w_perp = w - (w @ frame[:, 0]) * frame[:, 0]
     np.testing.assert_allclose(np.asarray(ev.nutation_torque), -50.0 * np.asarray(w_perp), rtol=1e-10, atol=1e-16)
     assert abs(float(ev.nutation_torque @ frame[:, 0])) < 1e-16
-    fast = es.dynamics.State(y0.q, y0.qd.at[:, :4].set(initial.rigid_velocity(y0.q[:, :4], omega * 10)))
+    fast = es.State(y0.q, y0.qd.at[:, :4].set(initial.rigid_velocity(y0.q[:, :4], omega * 10)))
     ev = evaluate(0.0, fast, system)  # 1e-3 rad/s across: saturated at 0.02 N m
     assert float(jnp.linalg.norm(ev.nutation_torque)) == pytest.approx(0.02, rel=1e-12)
 
 
 def test_sail_angle_objective_is_the_rms_error_in_degrees():
-    from esail_jax.system import Params
-    from esail_jax.tune import OBJECTIVES
+    from esail_jax._model.system import Params
+    from esail_jax._drivers.tune import OBJECTIVES
 
     ts = jnp.linspace(0.0, 100.0, 401)
     alpha = 0.5 + np.radians(2.0) * jnp.sin(2.0 * np.pi * ts / 100.0)  # 2 deg amplitude: RMS sqrt(2) deg

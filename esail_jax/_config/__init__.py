@@ -1,0 +1,1 @@
+"""The configuration's implementation; its public face is :mod:`esail_jax.config`."""

@@ -1,0 +1,218 @@
+"""The :class:`Config` container (immutable, validated on construction), and loading one from TOML."""
+
+from __future__ import annotations
+
+import tomllib
+from collections.abc import Iterator, Mapping
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any
+
+import tomli_w
+
+from .rules import resolve, warnings_of
+from .schema import DOTTED_KEYS, SCHEMA, ConfigError
+from .values import parse_override, short, split_dotted, unknown_key, unknown_section
+
+
+
+class Section(Mapping):
+    """A read-only namespace of one section's resolved values."""
+
+    __slots__ = ("_name", "_values")
+
+    def __init__(self, name: str, values: Mapping[str, Any]):
+        object.__setattr__(self, "_name", name)
+        object.__setattr__(self, "_values", MappingProxyType(dict(values)))
+
+    def __getattr__(self, name: str) -> Any:
+        if name.startswith("_"):
+            raise AttributeError(name)
+        try:
+            return self._values[name]
+        except KeyError:
+            raise AttributeError(str(unknown_key(self._name, name))) from None
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        raise AttributeError(f"{self._name} is read-only; use Config.replace")
+
+    def __delattr__(self, name: str) -> None:
+        raise AttributeError(f"{self._name} is read-only")
+
+    def __getitem__(self, name: str) -> Any:
+        return self._values[name]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._values)
+
+    def __len__(self) -> int:
+        return len(self._values)
+
+    def __dir__(self):
+        return list(self._values)
+
+    def __repr__(self) -> str:
+        body = ", ".join(f"{k}={v!r}" for k, v in self._values.items())
+        return f"{self._name}({body})"
+
+    def __reduce__(self):
+        return (Section, (self._name, dict(self._values)))
+
+
+class Config:
+    """An immutable, validated E-sail configuration.
+
+    ``Config(main_tether={"length": 100.0})``: each keyword is a section given
+    as a dict; unspecified keys take their defaults. Raises ConfigError.
+    """
+
+    __slots__ = ("_sections",)
+
+    def __init__(self, **sections: Mapping[str, Any]):
+        values = resolve(sections)
+        object.__setattr__(
+            self, "_sections",
+            MappingProxyType({name: Section(name, v) for name, v in values.items()}),
+        )
+
+    def __getattr__(self, name: str) -> Section:
+        if name.startswith("_"):
+            raise AttributeError(name)
+        try:
+            return self._sections[name]
+        except KeyError:
+            raise AttributeError(str(unknown_section(name))) from None
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        raise AttributeError("Config is immutable; use replace() or with_overrides()")
+
+    def __delattr__(self, name: str) -> None:
+        raise AttributeError("Config is immutable")
+
+    def __dir__(self):
+        return [*SCHEMA, *(m for m in type(self).__dict__ if not m.startswith("_"))]
+
+    def __getitem__(self, dotted: str) -> Any:
+        """The value of a dotted key, e.g. ``cfg["main_tether.length"]``."""
+        try:
+            section, name = split_dotted(dotted)
+        except ConfigError as err:
+            raise KeyError(str(err)) from None
+        return self._sections[section][name]
+
+    def __contains__(self, dotted: object) -> bool:
+        return isinstance(dotted, str) and dotted in DOTTED_KEYS
+
+    def _items(self) -> tuple[tuple[str, Any], ...]:
+        return tuple(
+            (f"{s}.{k}", v) for s, sec in self._sections.items() for k, v in sec.items()
+        )
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Config):
+            return NotImplemented
+        return self._items() == other._items()
+
+    def __hash__(self) -> int:
+        return hash(self._items())
+
+    def __repr__(self) -> str:
+        changed = self._changed()
+        body = ", ".join(f"{s}={v!r}" for s, v in changed.items())
+        return f"Config({body})"
+
+    def __reduce__(self):
+        return (_rebuild, (self._nested(),))
+
+    def _changed(self) -> dict[str, dict[str, Any]]:
+        """The values that differ from the defaults, by section."""
+        changed: dict[str, dict[str, Any]] = {}
+        for dotted, value in self._items():
+            section, name = dotted.split(".")
+            if value != SCHEMA[section][name].default:
+                changed.setdefault(section, {})[name] = value
+        return changed
+
+    def _nested(self) -> dict[str, dict[str, Any]]:
+        return {s: dict(sec) for s, sec in self._sections.items()}
+
+    def replace(self, **changes: Any) -> Config:
+        """A new validated Config with dotted keys and/or sections changed.
+
+        ``cfg.replace(**{"main_tether.length": 5.0})`` or
+        ``cfg.replace(main_tether={"length": 5.0})`` (merged into the section).
+        """
+        nested = self._nested()
+        for name, value in changes.items():
+            if "." in name:
+                section, key = split_dotted(name)
+                nested[section][key] = value
+                continue
+            if name not in SCHEMA:
+                raise unknown_section(name)
+            if not isinstance(value, Mapping):
+                raise ConfigError(
+                    f"section '{name}' must be given as a dict, got {type(value).__name__} {short(value)!r}"
+                )
+            nested[name].update(value)
+        return Config(**nested)
+
+    def with_overrides(self, overrides) -> Config:
+        """A new Config from ``"section.key=value"`` strings (command-line style)."""
+        changes: dict[str, Any] = {}
+        for text in overrides:
+            dotted, value = parse_override(text)
+            changes[dotted] = value
+        return self.replace(**changes)
+
+    def to_dict(self) -> dict[str, dict[str, Any]]:
+        """Nested plain dict of all values; unset optional keys (None) omitted."""
+        out: dict[str, dict[str, Any]] = {}
+        for section, sec in self._sections.items():
+            kept = {k: v for k, v in sec.items() if v is not None}
+            if kept:
+                out[section] = kept
+        return out
+
+    def to_toml(self) -> str:
+        """The resolved config as TOML text; ``load_config_text`` reads it back."""
+        return tomli_w.dumps(self.to_dict())
+
+    def sections(self) -> Mapping[str, Section]:
+        """Section name -> its resolved values (the ``v[section][key]`` the rules read)."""
+        return self._sections
+
+    def warnings(self) -> list[str]:
+        """Implausible but valid settings, as sentences (the :data:`~.rules.WARNINGS` that apply)."""
+        return warnings_of(self._sections)
+
+
+def _rebuild(nested: dict[str, dict[str, Any]]) -> Config:
+    return Config(**nested)
+
+
+
+
+def load_config_text(text: str, source: str = "<string>") -> Config:
+    """A Config from TOML text; TOML syntax errors become ConfigError."""
+    try:
+        data = tomllib.loads(text)
+    except ValueError as err:  # TOMLDecodeError, or an integer too long to convert
+        raise ConfigError(f"{source}: invalid TOML: {err}") from None
+    return Config(**data)
+
+
+def load_config(path: str | Path) -> Config:
+    """A Config from a TOML file. Raises OSError if unreadable, else ConfigError."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as err:
+        raise ConfigError(f"{path}: not a UTF-8 TOML file ({err.reason} at byte {err.start})") from None
+    return load_config_text(text, source=str(path))
+
+
+def default_config() -> Config:
+    """The paper's default case (Table 1)."""
+    return Config()
+

@@ -1,0 +1,1 @@
+"""The drivers: single runs, failure checks, gradients, tuning, sweeps."""

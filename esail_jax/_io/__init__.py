@@ -1,0 +1,1 @@
+"""Input and output: result variables, Datasets and NetCDF files, figures, generated reference docs."""

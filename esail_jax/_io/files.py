@@ -1,0 +1,32 @@
+"""Atomic file writes: a result, a checkpoint, a figure or a tuned config appears whole or not at all."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+
+
+def write_atomically(path: str | os.PathLike, write: Callable[[str], None]) -> Path:
+    """Write ``path`` through ``write(tmp)``, a temporary file beside it, then rename it onto ``path``.
+
+    On any failure (an exception, an interrupt) the temporary file is
+    removed and ``path`` is left as it was. Returns ``path`` as a Path.
+    """
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.absolute().parent)
+    os.close(fd)
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+        raise
+    return path
+
+
+def write_text_atomically(path: str | os.PathLike, text: str) -> Path:
+    """Write UTF-8 ``text`` at ``path`` atomically (:func:`write_atomically`)."""
+    return write_atomically(path, lambda tmp: Path(tmp).write_text(text, encoding="utf-8"))

@@ -1,0 +1,1 @@
+"""The runtime: float64, the compilation cache, signals, progress, dependency compatibility."""
