@@ -15,7 +15,7 @@ import pytest
 import esail_jax as es
 from esail_jax._model import initial, stiffness, tether
 from esail_jax._solvers import rosenbrock
-from esail_jax._model.dynamics import State
+from esail_jax._model.dynamics import State, elastic_force
 from esail_jax._drivers.gradients import observables_fn
 from esail_jax._model.model import model_from_config
 from esail_jax._drivers.simulate import solve
@@ -112,11 +112,6 @@ def test_time_derivative_of_a_stiff_moving_equilibrium():
 # ------------------------------------------------------- the condensed step solve
 
 
-def _tether_force(q, qd, system):
-    """Generalized force (3, n) of the tethers' internal forces alone (what ``W`` linearises)."""
-    return stiffness._tether_forces(State(q, qd), system)
-
-
 @pytest.mark.parametrize(
     "overrides",
     [{}, {"aux_tether.enabled": False}, {"main_tether.elements": 1, "aux_tether.elements": 1},
@@ -189,7 +184,7 @@ def test_time_derivative_of_the_growing_tethers():
     y = initial.start(system.at(t), "equilibrium")
     f_t = stiffness.time_derivative(jnp.asarray(t), y, system)
     dt = 1e-3  # the root element's 1e-3 m of growth against its ~2e-2 m of stretch: no slack switch crossed
-    diff = (_tether_force(y.q, y.qd, system.at(t + dt)) - _tether_force(y.q, y.qd, system.at(t - dt))) / (2 * dt)
+    diff = (elastic_force(y.q, y.qd, system.at(t + dt)) - elastic_force(y.q, y.qd, system.at(t - dt))) / (2 * dt)
     momentum_rate = system.at(t).mass_action(f_t.qd)
     assert float(jnp.max(jnp.abs(f_t.q))) == 0.0
     np.testing.assert_allclose(momentum_rate, diff, rtol=0, atol=1e-6 * float(jnp.abs(diff).max()))
@@ -203,8 +198,8 @@ def _condensed_and_dense(y, system, x, b, t=0.0, shift=0.7):
     with their dense versions."""
     n = y.q.size
     now = system.at(t)
-    dq = jax.jacfwd(lambda z: _tether_force(z, y.qd, now))(y.q).reshape(n, n)
-    dv = jax.jacfwd(lambda z: _tether_force(y.q, z, now))(y.qd).reshape(n, n)
+    dq = jax.jacfwd(lambda z: elastic_force(z, y.qd, now))(y.q).reshape(n, n)
+    dv = jax.jacfwd(lambda z: elastic_force(y.q, z, now))(y.qd).reshape(n, n)
     stiff_dense = -(dq + shift * dv)
     mass = now.mass_action(jnp.eye(y.q.shape[1]))  # scalar (n/3, n/3); (3, n/3) arrays flatten xyz-major
     dense = shift**2 * jnp.kron(jnp.eye(3), mass) + stiff_dense

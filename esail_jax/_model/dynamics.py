@@ -133,6 +133,42 @@ def main_stiffness(system):
     return jnp.where(l0 > 0, l0, 1.0), ea * (l0 > 0)
 
 
+def element_forces(system, main, main_d, aux, aux_d):
+    """The tethers' internal forces (elastic and damping, tension only) on both ends of every element.
+
+    ``main``, ``main_d``: main-tether node positions and velocities (3, m, Ne+1)
+    m, m/s; ``aux``, ``aux_d``: the aux tethers' (3, m, Na+1). Returns
+    ``(main_a, main_b), tension_main, (aux_a, aux_b), tension_aux``: forces
+    (3, m, Ne) N on each element's first and second node, and tensions
+    (m, Ne) N; without an aux ring the aux forces are ``None`` and its
+    tensions (0, Na). The one kernel of the elastic force: the vector field,
+    ``W`` and the starts all use it.
+    """
+    s, p = system.structure, system.params
+    sw = system.smooth_width
+    l0_main, ea_main = main_stiffness(system)
+    args = (*ends(main), *ends(main_d), l0_main, ea_main, p.main_damping, sw)
+    main_ends, tension_main = tether.internal_forces(*args), tether.tension(*args)
+    if not s.aux:
+        return main_ends, tension_main, (None, None), jnp.zeros((0, s.aux_elements))
+    args = (*ends(aux), *ends(aux_d), system.l0_aux, system.ea_aux, p.aux_damping, sw)
+    return main_ends, tension_main, tether.internal_forces(*args), tether.tension(*args)
+
+
+def elastic_force(q, qd, system):
+    """Generalized force (3, n) N of the tethers' internal forces alone (no environment, no control).
+
+    ``q``, ``qd``: coordinates (3, n) m and their rates m/s; with ``qd = 0``
+    the elastic force at rest.
+    """
+    s = system.structure
+    ph, main, aux = nodes(q, s, system.anchor_coeffs, system.active)
+    _, main_d, aux_d = nodes(qd, s, system.anchor_coeffs, system.active)
+    main_ends, _, aux_ends, _ = element_forces(system, main, main_d, aux, aux_d)
+    f_aux = chain_forces(*aux_ends) if s.aux else jnp.zeros_like(aux)
+    return scatter(jnp.zeros_like(ph), chain_forces(*main_ends), f_aux, s, system.anchor_coeffs, system.active)
+
+
 def growth_flux(chain_d, rate_a, rate_b, rho, lumped):
     """Momentum brought by tether leaving a reel into growing elements, per element end ``(fa, fb)`` (3, t, e) N.
 
@@ -168,17 +204,8 @@ def evaluate(t, state, system):
         w_t = sail_spin_rate(ru, ru_d, system.ru_mass, n)
 
     with jax.named_scope("tether_forces"):
-        sw = system.smooth_width
-        l0_main, ea_main = main_stiffness(system)
-        args = (*ends(main), *ends(main_d), l0_main, ea_main, p.main_damping, sw)
-        main_a, main_b = tether.internal_forces(*args)
-        tension_main = tether.tension(*args)
-        if s.aux:
-            args = (*ends(aux), *ends(aux_d), system.l0_aux, system.ea_aux, p.aux_damping, sw)
-            aux_a, aux_b = tether.internal_forces(*args)
-            tension_aux = tether.tension(*args)
-        else:
-            tension_aux = jnp.zeros((0, s.aux_elements))
+        (main_a, main_b), tension_main, (aux_a, aux_b), tension_aux = element_forces(system, main, main_d,
+                                                                                   aux, aux_d)
 
     with jax.named_scope("environment"):  # element loads are summed, then gathered to nodes once
         tidal = p.gravity * environment.tidal_tensor(ref_pos, MU_SUN)

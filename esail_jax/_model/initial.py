@@ -11,10 +11,9 @@ import jax
 import jax.numpy as jnp
 import optimistix as optx
 
-from . import tether
 from .constants import MU_SUN
-from .dynamics import State, ends, main_stiffness
-from .system import chain_forces, nodes, scatter
+from .dynamics import State, elastic_force
+from .system import nodes
 
 
 def body_axes(sail_angle):
@@ -92,19 +91,6 @@ def _deployed(system):
     return mask
 
 
-def _tether_forces(q, system):
-    """Elastic generalized force (3, n) at rest (no damping, no environment)."""
-    s = system.structure
-    ph, main, aux = nodes(q, s, system.anchor_coeffs, system.active)
-    sw = system.smooth_width
-    rest = lambda c: (*ends(c), *ends(jnp.zeros_like(c)))
-    f_main = chain_forces(*tether.internal_forces(*rest(main), *main_stiffness(system), 0.0, sw))
-    f_aux = jnp.zeros_like(aux)
-    if s.aux:
-        f_aux = chain_forces(*tether.internal_forces(*rest(aux), system.l0_aux, system.ea_aux, 0.0, sw))
-    return scatter(jnp.zeros_like(ph), f_main, f_aux, s, system.anchor_coeffs, system.active)
-
-
 def equilibrium(system, *, rtol=1e-10, atol=1e-10, max_steps=100):
     """The spinning static equilibrium: pre-stretched tethers, bowed aux chords.
 
@@ -163,7 +149,7 @@ def equilibrium(system, *, rtol=1e-10, atol=1e-10, max_steps=100):
         q = jnp.concatenate([hub_pts, free], axis=1)
         perp = q - x_b[:, None] * (x_b @ q)[None, :]
         centrifugal = w**2 * system.mass_action(perp)
-        r = (_tether_forces(q, system) + centrifugal)[:, 4:] / force_scale
+        r = (elastic_force(q, jnp.zeros_like(q), system) + centrifugal)[:, 4:] / force_scale
         deployed = _deployed(system)[4:]
         return deployed * r + (1.0 - deployed) * (free - pinned) / r_tip
 

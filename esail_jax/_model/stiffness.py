@@ -36,7 +36,7 @@ import jax
 import jax.numpy as jnp
 
 from . import hub, tether
-from .dynamics import State, ends, main_stiffness
+from .dynamics import State, elastic_force, ends, main_stiffness
 from .system import chain_forces, element_masses, mass_solve, nodes, scatter
 
 
@@ -286,21 +286,6 @@ def velocity_solve(factors, b, system):
     return jnp.concatenate(parts, axis=1)
 
 
-def _tether_forces(y, system):
-    """Generalized force (3, n) N of the tethers' internal forces alone (what ``W`` linearises)."""
-    s, p = system.structure, system.params
-    _, main, aux = nodes(y.q, s, system.anchor_coeffs, system.active)
-    _, main_d, aux_d = nodes(y.qd, s, system.anchor_coeffs, system.active)
-    l0, ea = main_stiffness(system)
-    f_main = chain_forces(*tether.internal_forces(*ends(main), *ends(main_d), l0, ea, p.main_damping,
-                                                  system.smooth_width))
-    f_aux = jnp.zeros_like(aux)
-    if s.aux:
-        f_aux = chain_forces(*tether.internal_forces(*ends(aux), *ends(aux_d), system.l0_aux, system.ea_aux,
-                                                    p.aux_damping, system.smooth_width))
-    return scatter(jnp.zeros((3, 4)), f_main, f_aux, s, system.anchor_coeffs, system.active)
-
-
 def time_derivative(t, y, system):
     """``df/dt`` of the tethers' forces at a fixed state (a :class:`State`: zero, m/s^3), or None.
 
@@ -311,7 +296,7 @@ def time_derivative(t, y, system):
     """
     if not system.structure.deployment:
         return None
-    force_t = jax.jvp(lambda tt: _tether_forces(y, system.at(tt)), (t,), (jnp.ones_like(t),))[1]
+    force_t = jax.jvp(lambda tt: elastic_force(y.q, y.qd, system.at(tt)), (t,), (jnp.ones_like(t),))[1]
     return State(jnp.zeros_like(y.q), mass_solve(system.at(t), force_t))
 
 
