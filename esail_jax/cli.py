@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import sys
 import warnings
 from pathlib import Path
@@ -135,14 +136,19 @@ def _checkpoint_path(out: Path) -> str:
     return str(out) + ".ckpt"
 
 
+def _write_output(write, out: Path) -> None:
+    """Call ``write()``, the command's output to ``out``; an OSError becomes an ``error:`` line (exit 2)."""
+    try:
+        write()
+    except OSError as err:
+        raise UsageError(f"cannot write output '{out}': {err.strerror or err}") from None
+
+
 def _finish_run(ds, out: Path, ckpt: str) -> int:
     """Write a run's result, print its summary, and turn its status into an exit code."""
     from esail_jax._io.results import summary, write_dataset
 
-    try:
-        write_dataset(ds, out)
-    except OSError as err:
-        raise UsageError(f"cannot write output '{out}': {err.strerror or err}") from None
+    _write_output(lambda: write_dataset(ds, out), out)
     print(summary(ds))
     status = ds.attrs.get("status", "ok")
     if status != "ok":
@@ -165,7 +171,7 @@ def _split_cpu(text: str) -> None:
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
     """Run a batch of configs varying some keys (one compile) and write them as one NetCDF file."""
-    from esail_jax.config import parse_override
+    from esail_jax.config import parse_vary
 
     if not args.vary:
         raise UsageError("at least one --vary section.key=v1,v2,... is required")
@@ -178,18 +184,10 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     cfg = _resolve_config(args.config, args.set)
     vary: dict[str, list] = {}
     for text in args.vary:
-        key, eq, raw = text.partition("=")
-        key = key.strip()
-        if not eq or not key:
-            raise UsageError(f"bad --vary {text!r}: expected 'section.key=v1,v2,...'")
-        items = [item.strip() for item in raw.split(",")]
-        if not any(items):
-            raise UsageError(f"--vary {key}: the list of values is empty")
-        if not all(items):
-            raise UsageError(f"--vary {key}={raw}: empty value in the list")
+        key, values = parse_vary(text)
         if key in vary:
             raise UsageError(f"--vary {key} is given twice")
-        vary[key] = [parse_override(f"{key}={item}")[1] for item in items]
+        vary[key] = values
     out = Path(args.output)
     _check_output_path(out)
     _report_warnings(cfg)
@@ -199,10 +197,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
     ds = sweep(cfg, vary, zip=args.zip, chunk_size=args.chunk_size, cluster=args.cluster,
                progress=not args.no_progress, mode=args.mode, handle_signals=args.cluster is None)
-    try:
-        write_dataset(ds, out)
-    except OSError as err:
-        raise UsageError(f"cannot write output '{out}': {err.strerror or err}") from None
+    _write_output(lambda: write_dataset(ds, out), out)
     status = ds["status"].values
     failed = [i for i, s in enumerate(status) if s != "ok"]
     print(f"sweep: {len(status)} members ({ds.attrs['mode']}, chunk {ds.attrs['chunk_size']}, "
@@ -220,6 +215,11 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+_TUNE_OPTION_NAMES = {"steps": "--steps", "learning_rate": "--learning-rate", "objective_kwargs": "--effort-weight",
+                      "params": "--params", "objective": "--objective", "optimizer": "--optimizer"}
+_TUNE_OPTIONS = re.compile(rf"^({'|'.join(_TUNE_OPTION_NAMES)})\b(.)")
+
+
 def _cmd_tune(args: argparse.Namespace) -> int:
     """Optimise continuous parameters against an objective; write the tuned TOML and a loss history."""
     import math
@@ -232,10 +232,6 @@ def _cmd_tune(args: argparse.Namespace) -> int:
         raise UsageError("--params is required (comma-separated section.key names)")
     if not args.output:
         raise UsageError("-o/--output TUNED.toml is required")
-    if args.steps < 1:
-        raise UsageError(f"--steps = {args.steps}: must be >= 1")
-    if not (math.isfinite(args.learning_rate) and args.learning_rate > 0):
-        raise UsageError(f"--learning-rate = {args.learning_rate}: must be a finite number > 0")
     keys = [k.strip() for k in args.params.split(",") if k.strip()]
     cfg = _resolve_config(args.config, args.set)
     out = Path(args.output)
@@ -244,21 +240,19 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     _check_output_path(history)
     _report_warnings(cfg)
     kwargs = {"effort_weight": args.effort_weight} if args.effort_weight is not None else None
-    if kwargs and args.objective != "spin_rate":
-        raise UsageError("--effort-weight applies to --objective spin_rate only")
 
     def report(step, loss, values):
         shown = ", ".join(f"{k} = {v:.6g}" for k, v in values.items())
         print(f"step {step + 1:4d}  loss {loss:.6e}  {shown}", file=sys.stderr)
 
-    result = tune(
-        cfg, keys, objective=args.objective, optimizer=args.optimizer, steps=args.steps,
-        learning_rate=args.learning_rate, objective_kwargs=kwargs, callback=report, handle_signals=True,
-    )
     try:
-        result.write(out, history)
-    except OSError as err:
-        raise UsageError(f"cannot write output '{out}': {err.strerror or err}") from None
+        result = tune(
+            cfg, keys, objective=args.objective, optimizer=args.optimizer, steps=args.steps,
+            learning_rate=args.learning_rate, objective_kwargs=kwargs, callback=report, handle_signals=True,
+        )
+    except ConfigError as err:  # tune()'s own checks, in the command line's names
+        raise ConfigError(_TUNE_OPTIONS.sub(lambda m: _TUNE_OPTION_NAMES[m[1]] + m[2], str(err), count=1)) from None
+    _write_output(lambda: result.write(out, history), out)
     print(f"objective {result.objective}: {result.initial_loss:.6e} -> best {result.best_loss:.6e} "
           f"({len(result.history) - 1} {result.optimizer} steps)")
     for key in result.keys:

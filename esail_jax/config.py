@@ -35,13 +35,13 @@ from ._config.params import (
 )
 from ._config.rules import FIXED_STEP_ONLY, RULES, WARNINGS, Rule, ringing
 from ._config.schema import METHODS, SCHEMA, SECTION_DOCS, SOLVER_CLASSES, ConfigError, Key, iter_keys
-from ._config.values import parse_override, split_dotted, suggest
+from ._config.values import parse_override, parse_vary, split_dotted, suggest
 
 __all__ = [
     "CONFIGURATION_OFFSET", "DIFFERENTIABLE_KEYS", "FIXED_STEP_ONLY", "METHODS", "PARAM_KEYS",
     "RINGING_TOLERANCE", "RULES", "SCHEMA", "SECTION_DOCS", "SHARED_STEP_KEYS", "SOLVER_CLASSES",
     "STRUCTURAL_KEYS", "TOLERANCE", "WARNINGS", "Config", "ConfigError", "Derivation", "Key", "Rule",
     "Section", "SolverChoice", "aux_chord", "aux_length", "default_config", "differentiable_keys",
-    "iter_keys", "load_config", "load_config_text", "param_values", "parse_override", "ringing",
+    "iter_keys", "load_config", "load_config_text", "param_values", "parse_override", "parse_vary", "ringing",
     "solver_choice", "spin_plane_offset", "split_dotted", "suggest", "varied_key",
 ]

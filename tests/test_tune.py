@@ -91,6 +91,7 @@ def test_cli_tune_writes_the_same_result(result, tiny, capsys):
         (["--objective", "spin_rate", "--params", "control.gain_hub", "--learning-rate", "-1"], "learning"),
         (["--params", "control.gain_hub"], "--objective"),
         (["--objective", "spin_rate", "--params", "control.gain_hub", "--optimizer", "newton"], "invalid choice"),
+        (["--objective", "nutation", "--params", "control.gain_hub", "--effort-weight", "0.1"], "--effort-weight"),
     ],
 )
 def test_cli_bad_input_exits_2(tiny, tmp_path, extra, words, capsys):

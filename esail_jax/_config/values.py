@@ -179,3 +179,22 @@ def _looks_int(raw: str) -> bool:
         return False
     return True
 
+
+
+def parse_vary(text: str) -> tuple[str, list]:
+    """``"section.key=v1,v2,..."`` -> ``("section.key", [v1, v2, ...])``, each value parsed by the key's kind.
+
+    The grammar of ``esail sweep --vary``. ConfigError names the text and what is wrong (no ``=``, an
+    empty list or value, a value the key refuses).
+    """
+    dotted, eq, raw = text.partition("=")
+    dotted = dotted.strip()
+    if not eq or not dotted:
+        raise ConfigError(f"bad --vary {text!r}: expected 'section.key=v1,v2,...'")
+    items = [item.strip() for item in raw.split(",")]
+    if not any(items):
+        raise ConfigError(f"--vary {dotted}: the list of values is empty")
+    if not all(items):
+        raise ConfigError(f"--vary {dotted}={raw}: empty value in the list")
+    section, name = split_dotted(dotted)
+    return dotted, [_parse_value(dotted, SCHEMA[section][name], item) for item in items]

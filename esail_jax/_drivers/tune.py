@@ -39,6 +39,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import functools
+import inspect
 import math
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -305,6 +306,12 @@ def tune(
         if objective not in OBJECTIVES:
             hint = config_mod.suggest(objective, OBJECTIVES)
             raise ConfigError(f"objective '{objective}' is unknown{hint}; built-in objectives: {', '.join(OBJECTIVES)}")
+        taken = [p.name for p in inspect.signature(OBJECTIVES[objective]).parameters.values()
+                 if p.kind is p.KEYWORD_ONLY]
+        unknown = [k for k in (objective_kwargs or {}) if k not in taken]
+        if unknown:
+            raise ConfigError(f"objective_kwargs: {', '.join(unknown)} is not an option of objective '{objective}' "
+                              f"(its options: {', '.join(taken) or 'none'})")
         name = objective
         fn = _objective(objective, tuple(sorted((objective_kwargs or {}).items())))
     elif callable(objective):
