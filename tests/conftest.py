@@ -19,12 +19,10 @@ os.environ["ESAIL_JAX_CACHE"] = CACHE
 RESIDENT_LIMIT = 6 * 2**30
 """Bytes of resident memory above which the compiled functions of earlier modules are dropped.
 
-Each pytest worker compiles a few hundred solves. Without this, XLA aborted twice while
-compiling late in the full suite, at the same test (the first compile of a Python voltage
-law), though that test passes with only its neighbours; with it the suite passed, at a peak
-of 6.1 GiB resident, so it is not the machine's memory running out, and which state of
-XLA's the clear resets is not known. Modules on one worker that share a structure
-(tests/sails.py) still share its compile while the process stays below the limit."""
+Each pytest worker compiles a few hundred solves; XLA:CPU can abort while compiling in a
+worker that holds many of them (not for lack of the machine's memory), and dropping them
+between modules avoids it. Modules on one worker that share a structure (tests/sails.py)
+still share its compile while the process stays below the limit."""
 
 
 def _resident_bytes():

@@ -185,14 +185,10 @@ def _root(residual, x0, args, rtol, atol, max_steps):
     A dogleg trust region (Gauss-Newton steps, the gradient step where the
     model is poor) finds the root with ``args`` held constant, then one
     Newton step with the dense Jacobian ``J`` (LU) gives the derivative
-    ``dx = -J^-1 dr/dargs`` exactly at the root. Dogleg takes 5-25 steps on
-    the example sails where Levenberg-Marquardt took 17-60, each cheaper:
-    the paper's sail's start takes ~60-100 ms instead of ~310-580 ms, a
-    4 x 4 sail's ~2 ms instead of ~30 ms. Differentiating through
-    optimistix's least-squares adjoint instead solves with ``J^T J``, whose
-    condition number squares ``J``'s (~6e7 for a spinning sail: the
-    rotation of the tethers about the spin axis against the hub is soft)
-    and put 2 % errors into ``d(state)/d(tether length)``.
+    ``dx = -J^-1 dr/dargs`` exactly at the root (a least-squares adjoint
+    would solve with ``J^T J``, whose condition number squares ``J``'s,
+    ~6e7 for a spinning sail: the tethers' rotation about the spin axis
+    against the hub is soft).
     """
     frozen = jax.lax.stop_gradient(args)
     solver = optx.Dogleg(rtol=rtol, atol=atol)

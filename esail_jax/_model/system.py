@@ -359,13 +359,8 @@ def anchor_coefficients(params, structure, d):
 
 
 def mass_solve(system, f):
-    """``M^-1 f`` (k, n) with the inverse factored once per solve (per segment when deploying).
-
-    A static condensation onto the hub and remote units (chain-by-chain
-    interior solves) was measured slower below ~40 elements per tether on
-    XLA:CPU (12 x 10: 14 us against 4.6 us for the dense product) and only
-    1.8x faster at 12 x 40, so the dense product is kept.
-    """
+    """``M^-1 f`` (k, n): a dense product with the inverse factored once per solve (per segment when
+    deploying); docs/performance.md's alternatives table says why not a condensation."""
     return finish_solve(system, split_solve(system, f)[0])
 
 
