@@ -69,6 +69,11 @@ def _type_rules() -> str:
     return doc[start:].strip() if start >= 0 else ""
 
 
+def _rule_lines(rules) -> list[str]:
+    """One Markdown bullet per rule: its sentence and the keys it reads."""
+    return [f"* {rule.doc} (keys: {', '.join(f'`{k}`' for k in rule.keys)})" for rule in rules]
+
+
 def config_reference() -> str:
     """``docs/config.md``: every section and key with default, units, allowed values; the cross-key rules."""
     lines = [
@@ -109,16 +114,12 @@ def config_reference() -> str:
         "",
         "Values that are valid one by one but refused together (the message names every key involved):",
         "",
-    ]
-    lines += [f"* {rule.doc} (keys: {', '.join(f'`{k}`' for k in rule.keys)})" for rule in C.RULES]
-    lines += [
+        *_rule_lines(C.RULES),
         "",
         "Values that are valid and accepted but implausible; `esail check`, the summary and a run's",
         "`attrs[\"config_warnings\"]` report them:",
         "",
-    ]
-    lines += [f"* {rule.doc} (keys: {', '.join(f'`{k}`' for k in rule.keys)})" for rule in C.WARNINGS]
-    lines += [
+        *_rule_lines(C.WARNINGS),
         "",
         "## The defaults as TOML",
         "",
