@@ -59,7 +59,7 @@ def main():
     lines = [
         f"# esail_jax scenario benchmark on {platform.processor() or platform.machine()}, "
         f"{os.cpu_count()} cores, JAX {jax.__version__} ({jax.devices()[0].platform}); "
-        f"{args.duration:g} s simulated per scenario, each file's method and tolerances ("auto" where unset)",
+        f"{args.duration:g} s simulated per scenario, each file's method and tolerances ('auto' where unset)",
         f"{'family':<21} {'scenario':<24} {'elements':>8} {'compile s':>10} {'wall s':>8} {'steps':>8} "
         f"{'sim s/wall s':>13} {'ms/step':>8}",
     ]

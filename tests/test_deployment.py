@@ -17,7 +17,9 @@ from esail_jax._model import dynamics, hub, initial, observables
 from esail_jax._model.dynamics import State
 from esail_jax._model.deployment import deployment_length, deployment_segments, insert_node, reel_stop, settled_system
 from esail_jax._model.model import model_from_config
-from esail_jax._model.system import assemble, hub_block, hub_rows, nodes
+from esail_jax._model.gather import nodes
+from esail_jax._model.mass import hub_block, hub_rows
+from esail_jax._model.system import assemble
 
 L0, L1, SPEED, START, DURATION = 100.0, 300.0, 1.0, 5.0, 215.0
 

@@ -14,7 +14,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from esail_jax._model import dynamics, environment, hub, initial, system, tether
+from esail_jax._model import dynamics, environment, gather, hub, initial, system, tether
+from esail_jax._model import mass as mass_ops
 from esail_jax._model.constants import AU, ELEMENTARY_CHARGE, MU_SUN, PROTON_MASS, VACUUM_PERMITTIVITY
 from esail_jax._model.smallops import small_matmul
 from esail_jax._model.system import Params, Structure
@@ -61,8 +62,8 @@ def rel_err(a, b):
 # jitted once per Structure (static): eager dispatch of the assembly is slow on CPU
 _assemble = jax.jit(system.assemble, static_argnums=0)
 _evaluate = jax.jit(dynamics.evaluate)
-_nodes = jax.jit(system.nodes, static_argnums=1)
-_scatter = jax.jit(system.scatter, static_argnums=3)
+_nodes = jax.jit(gather.nodes, static_argnums=1)
+_scatter = jax.jit(gather.scatter, static_argnums=3)
 
 Z3 = jnp.zeros(3)
 L0 = 2.0
@@ -687,7 +688,7 @@ def test_relative_potential_gradient_is_minus_full_gravity():
 @jax.jit
 def _mass_action_eye(sysm):
     """The raw element-by-element assembly ``M @ I`` (before symmetrisation)."""
-    return system.mass_action(jnp.eye(sysm.structure.n_points), sysm.mass_parts())
+    return mass_ops.mass_action(jnp.eye(sysm.structure.n_points), sysm.mass_parts())
 
 
 @pytest.fixture(scope="module")
@@ -712,7 +713,7 @@ def test_assembled_mass_matrix_spd(assembled):
     # smallest node mass ~rho l0 / 6 ~ 6e-3 kg >> round-off 1e-16 * 1e3 kg
     assert ev.min() > 1e-3
     # the hub rows (hub_rows, no longer stored) are those of the inverse (condition ~1e6: 1e-9)
-    np.testing.assert_allclose(np.asarray(system.hub_rows(sysm)) @ mass, np.eye(n)[:4], atol=1e-9)
+    np.testing.assert_allclose(np.asarray(mass_ops.hub_rows(sysm)) @ mass, np.eye(n)[:4], atol=1e-9)
 
 
 @pytest.mark.parametrize(
@@ -726,7 +727,7 @@ def test_mass_solve_matches_dense(structure):
     sysm = _assemble(structure, Params())
     mass = dense_mass(sysm)
     f = np.random.default_rng(0).normal(size=(3, structure.n_points))
-    x = np.asarray(system.mass_solve(sysm, jnp.asarray(f)))
+    x = np.asarray(mass_ops.mass_solve(sysm, jnp.asarray(f)))
     expected = np.linalg.solve(mass, f.T).T
     np.testing.assert_allclose(x, expected, rtol=0, atol=1e-9 * np.abs(expected).max())
 

@@ -19,7 +19,8 @@ from esail_jax._model.dynamics import State, elastic_force
 from esail_jax._drivers.gradients import observables_fn
 from esail_jax._model.model import model_from_config
 from esail_jax._drivers.simulate import solve
-from esail_jax._model.system import Segment, assemble
+from esail_jax._model.reel import Segment
+from esail_jax._model.system import assemble
 from sails import small_sail, tiny_gradient_sail
 
 N_SAVES = 13

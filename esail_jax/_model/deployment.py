@@ -18,7 +18,8 @@ import jax.numpy as jnp
 
 from .dynamics import State
 from .._solvers.integrate import Solution, integrate_system
-from .system import Segment, assemble, element_length
+from .reel import Segment, element_length
+from .system import assemble
 
 
 def _payout_time(params):

@@ -13,7 +13,8 @@ import jax.numpy as jnp
 from . import environment, hub, solar_wind, tether, voltage
 from .constants import MU_SUN
 from .smallops import small_matmul
-from .system import chain_mass_action, chain_forces, finish_solve, hub_block, hub_rows, nodes, scatter, split_solve
+from .gather import chain_forces, nodes, scatter
+from .mass import chain_mass_action, finish_solve, hub_block, hub_rows, split_solve
 
 
 class State(eqx.Module):

@@ -13,7 +13,7 @@ import optimistix as optx
 
 from .constants import MU_SUN
 from .dynamics import State, elastic_force
-from .system import nodes
+from .gather import nodes
 
 
 def body_axes(sail_angle):

@@ -11,7 +11,7 @@ import jax.numpy as jnp
 from . import environment, hub, tether
 from .constants import MU_SUN
 from .dynamics import unit, evaluate, main_stiffness
-from .system import chain_mass_action, chain_node_masses
+from .mass import chain_mass_action, chain_node_masses
 
 
 

@@ -37,7 +37,8 @@ import jax.numpy as jnp
 
 from . import hub, tether
 from .dynamics import State, elastic_force, ends, main_stiffness
-from .system import chain_forces, element_masses, mass_solve, nodes, scatter
+from .gather import chain_forces, nodes, scatter
+from .mass import element_masses, mass_solve
 
 
 class ChainSolve(eqx.Module):

@@ -25,10 +25,10 @@ import jax
 import jax.numpy as jnp
 
 from .. import config
-from . import hub, tether
 from .._runtime import precision
-from .smallops import small_matmul
-
+from . import hub
+from .mass import MassParts, first_moments, mass_action, mode_count
+from .reel import deployed_parts
 
 @dataclasses.dataclass(frozen=True)
 class Structure:
@@ -202,151 +202,12 @@ class System(eqx.Module):
                 self.reel_mass + tau * self.reel_mass_rate,
             ),
         )
-        return eqx.tree_at(lambda x: x.first_moments, snap, _first_moments(snap.mass_parts()))
+        return eqx.tree_at(lambda x: x.first_moments, snap, first_moments(snap.mass_parts()))
 
     @property
     def smooth_width(self):
         """Strain width of the smooth tension switch, or None for the hard one."""
         return self.params.smooth_strain_width if self.structure.smooth_tension else None
-
-
-# --------------------------------------------------------------------------
-# Gather (coordinates -> all nodes) and scatter (nodal forces -> coordinates)
-# --------------------------------------------------------------------------
-
-
-def nodes(q, structure, anchor_coeffs, active=None):
-    """Split coordinates ``q`` (k, n) into hub (k, 4), main (k, m, Ne+1), aux (k, m_aux, Na+1).
-
-    Works for positions, velocities and accelerations alike (the map is linear).
-    ``active`` (Ne+1,) marks deployed main nodes; the others are on the reel,
-    at the anchor (their coordinates are unused).
-    """
-    s = structure
-    m, ne, na = s.count, s.main_elements, s.aux_elements
-    k = q.shape[0]
-    p = q[:, :4]
-    anchors = small_matmul(p, anchor_coeffs)
-    free = q[:, 4 : 4 + m * ne].reshape(k, m, ne)
-    if active is not None:
-        free = jnp.where(active[1:] > 0, free, anchors[:, :, None])
-    main = jnp.concatenate([anchors[:, :, None], free], axis=2)
-    if not s.aux:
-        return p, main, jnp.zeros((k, 0, na + 1), q.dtype)
-    ru = main[:, :, -1]
-    inner = q[:, 4 + m * ne :].reshape(k, m, na - 1)
-    aux = jnp.concatenate([ru[:, :, None], inner, jnp.roll(ru, -1, axis=1)[:, :, None]], axis=2)
-    return p, main, aux
-
-
-def scatter(f_hub, f_main, f_aux, structure, anchor_coeffs, active=None):
-    """Generalized force (k, n) from nodal forces on hub points, main and aux nodes.
-
-    The transpose of :func:`nodes`: anchor forces reach the hub through the
-    anchor coefficients (with those on reeled nodes), aux end forces reach
-    the remote-unit nodes.
-    """
-    s = structure
-    k = f_hub.shape[0]
-    if active is None:
-        at_anchor = f_main[:, :, 0]
-        main_free = f_main[:, :, 1:]
-    else:
-        at_anchor = f_main[:, :, 0] + jnp.sum(f_main[:, :, 1:] * (1.0 - active[1:]), axis=2)
-        main_free = f_main[:, :, 1:] * active[1:]
-    hub_part = f_hub + small_matmul(at_anchor, anchor_coeffs.T)
-    if not s.aux:
-        return jnp.concatenate([hub_part, main_free.reshape(k, -1)], axis=1)
-    tips = f_aux[:, :, 0] + jnp.roll(f_aux[:, :, -1], 1, axis=1)
-    main_free = main_free.at[:, :, -1].add(tips)
-    return jnp.concatenate(
-        [hub_part, main_free.reshape(k, -1), f_aux[:, :, 1:-1].reshape(k, -1)], axis=1
-    )
-
-
-def chain_forces(fa, fb):
-    """Nodal forces (k, t, e+1) of a chain from element end forces ``fa``, ``fb`` (k, t, e)."""
-    pad = jnp.zeros_like(fa[:, :, :1])
-    return jnp.concatenate([fa, pad], axis=2) + jnp.concatenate([pad, fb], axis=2)
-
-
-def element_masses(l0, rho, lumped):
-    """Element mass matrices (t, e, 2, 2) kg of one tether kind from rest lengths ``l0`` (t, e) m."""
-    return jax.vmap(jax.vmap(lambda l: tether.mass_matrix(rho, l, lumped)))(l0)
-
-
-def element_mass_action(x, l0, rho, lumped):
-    """Each element's ``M_e @ x`` at its two ends, ``(fa, fb)`` (k, t, e), for a chain x (k, t, e+1), l0 (t, e)."""
-    me = element_masses(l0, rho, lumped)
-    xa, xb = x[:, :, :-1], x[:, :, 1:]
-    fa = me[None, :, :, 0, 0] * xa + me[None, :, :, 0, 1] * xb
-    fb = me[None, :, :, 1, 0] * xa + me[None, :, :, 1, 1] * xb
-    return fa, fb
-
-
-def chain_mass_action(x, l0, rho, lumped):
-    """``M_chain @ x`` (k, t, e+1) for one tether kind: x (k, t, e+1), l0 (t, e)."""
-    return chain_forces(*element_mass_action(x, l0, rho, lumped))
-
-
-class MassParts(eqx.Module):
-    """What the mass matrix is built from: hub, element rest lengths and point masses.
-
-    Rest lengths (m), point masses (kg) or, for the time derivative of a
-    deploying sail's mass matrix, their rates (m/s, kg/s).
-    """
-
-    structure: Structure = eqx.field(static=True)
-    params: Params
-    d: jax.Array  # hub axis-point distance (m)
-    anchor_coeffs: jax.Array  # (4, m)
-    l0_main: jax.Array  # (m, Ne)
-    l0_aux: jax.Array  # (m_aux, Na)
-    ru_mass: jax.Array  # (m,)
-    reel_mass: jax.Array  # (m,)
-    node_active: jax.Array  # (Ne+1,)
-
-
-def mass_action(q, parts, hub_mass=None, dummy=True):
-    """Kinetic-energy bilinear form: ``M @ q`` (k, n) assembled element by element.
-
-    ``parts`` a :class:`MassParts`; the reel is a point mass at each
-    anchor, and reeled nodes get a unit dummy mass (zero force keeps them still).
-    ``hub_mass`` overrides the hub's (0 with rates for lengths and masses
-    gives the time derivative of ``M``); ``dummy=False`` leaves reeled nodes massless.
-    """
-    s, p, d, anchor_coeffs = parts.structure, parts.params, parts.d, parts.anchor_coeffs
-    active = parts.node_active if s.deployment else None
-    ph, main, aux = nodes(q, s, anchor_coeffs, active)
-    f_hub = ph @ hub.mass_matrix(p.hub_mass if hub_mass is None else hub_mass, p.hub_radius, p.hub_height, d)
-    f_main = chain_mass_action(main, parts.l0_main, p.main_linear_density, s.main_lumped)
-    f_main = f_main.at[:, :, -1].add(parts.ru_mass * main[:, :, -1])
-    if s.aux:
-        f_aux = chain_mass_action(aux, parts.l0_aux, p.aux_linear_density, s.aux_lumped)
-    else:
-        f_aux = jnp.zeros_like(aux)
-    if active is None:
-        return scatter(f_hub, f_main, f_aux, s, anchor_coeffs)
-    f_main = f_main.at[:, :, 0].add(parts.reel_mass * main[:, :, 0])
-    out = scatter(f_hub, f_main, f_aux, s, anchor_coeffs, active)
-    k, m, ne = q.shape[0], s.count, s.main_elements
-    if not dummy:
-        return out
-    reeled = q[:, 4 : 4 + m * ne].reshape(k, m, ne) * (1.0 - active[1:])
-    return out.at[:, 4 : 4 + m * ne].add(reeled.reshape(k, -1))
-
-
-def _first_moments(parts):
-    """First moments (n,) kg: ``M`` applied to a unit translation of every position coordinate."""
-    n = parts.structure.n_points
-    return mass_action(jnp.ones((1, n)).at[0, 2:4].set(0.0), parts, dummy=False)[0]
-
-
-def chain_node_masses(l0, rho):
-    """Lumped node masses (t, e+1) of a chain (row sums of the consistent matrix too)."""
-    half = 0.5 * rho * l0
-    pad = jnp.zeros_like(half[:, :1])
-    return jnp.concatenate([half, pad], axis=1) + jnp.concatenate([pad, half], axis=1)
 
 
 def anchor_coefficients(params, structure, d):
@@ -356,140 +217,6 @@ def anchor_coefficients(params, structure, d):
     return hub.natural_coefficients(
         params.spin_plane_offset * jnp.ones_like(th), r * jnp.cos(th), r * jnp.sin(th), d
     )
-
-
-def mass_solve(system, f):
-    """``M^-1 f`` (k, n): a dense product with the inverse factored once per solve (per segment when
-    deploying); docs/performance.md's alternatives table says why not a condensation."""
-    return finish_solve(system, split_solve(system, f)[0])
-
-
-def _mode_weights(system):
-    """``1 / (1 + tau lambda) - 1`` (r,): how far ``M(t)^-1`` departs from ``M0^-1`` along each mode of ``M1``."""
-    lam = system.mass_rates
-    return -system.tau * lam / (1.0 + system.tau * lam)
-
-
-def _moving_part(system, projected):
-    """``projected diag(w) V_r^T`` (k, n) for ``projected = x V_r`` (k, r): what ``x M(t)^-1`` adds to ``x M0^-1``."""
-    return (projected * _mode_weights(system)) @ system.mass_modes.T
-
-
-def split_solve(system, f):
-    """``M^-1 f`` (k, n) and its hub columns (k, 4), from which a hub force ``g`` is found (:func:`finish_solve`).
-
-    A deploying sail's ``M(t)^-1 = M0^-1 + V_r diag(w) V_r^T``: the dense
-    inverse at the segment's start and the ``r`` modes of ``M1`` (few: only
-    the root, the remote-unit and the aux end elements change mass), so one
-    dense product and two thin ones.
-    """
-    part = f @ system.mass_inv
-    if system.mass_modes.shape[1]:  # a standing sail has none
-        part = part + _moving_part(system, f @ system.mass_modes)
-    return part, part[:, :4]
-
-
-def finish_solve(system, part, g=None):
-    """``M^-1 (f - [g, 0])`` (k, n) from ``part = M^-1 f`` of :func:`split_solve`; ``g`` (k, 4) a hub force, or none."""
-    return part if g is None else part - small_matmul(g, hub_rows(system))
-
-
-def hub_rows(system):
-    """The hub rows (4, n) 1/kg of ``M^-1`` (at ``system.tau`` for a deploying sail)."""
-    rows = system.mass_inv[:4]
-    if system.mass_modes.shape[1]:
-        rows = rows + _moving_part(system, system.mass_modes[:4])
-    return rows
-
-
-def hub_block(system):
-    """The hub block (4, 4) 1/kg of ``M^-1`` (at ``system.tau`` for a deploying sail)."""
-    return hub_rows(system)[:, :4]
-
-
-def mode_count(structure):
-    """How many modes ``r`` of a deploying sail's ``M1`` can be nonzero: the coordinates a changing mass touches.
-
-    The hub (4: the reels and the root elements' anchor ends), each main
-    tether's root-element outer node and remote-unit node (2 m), and the aux
-    tethers' interior nodes next to the remote units (up to 2 m).
-    """
-    if not structure.deployment:
-        return 0
-    aux = structure.aux_count * min(structure.aux_elements - 1, 2)
-    return min(structure.n_points, 4 + 2 * structure.count + aux)
-
-
-class Segment(eqx.Module):
-    """A stretch of a deployment with a fixed number of deployed elements.
-
-    ``t_ref`` (s) its start, ``length`` (m) the main-tether length then,
-    ``rate`` (m/s) its growth, ``active`` the deployed elements per tether.
-    """
-
-    t_ref: jax.Array
-    length: jax.Array
-    rate: jax.Array
-    active: jax.Array
-
-
-def element_length(structure, params):
-    """Nominal element length (m) of a deploying tether: final length / capacity."""
-    return params.deployment_final_length / structure.main_elements
-
-
-def deployed_chain(structure, params, length, active):
-    """Element rest lengths (m, Ne) and node mask (Ne+1,) of ``active`` deployed elements.
-
-    The deployed elements are the outer ``active`` ones; the root element (next
-    to the anchor) takes the rest, ``length - (active - 1) l_e``, in
-    ``[l_e, 2 l_e)`` so that it is never stiffer than a full one.
-    """
-    ne = structure.main_elements
-    le = element_length(structure, params)
-    e = jnp.arange(ne)
-    root = ne - active
-    l0 = jnp.where(e > root, le, jnp.where(e == root, length - (active - 1) * le, 0.0))
-    node_active = jnp.concatenate([jnp.ones(1), (jnp.arange(1, ne + 1) > root).astype(l0.dtype)])
-    return jnp.broadcast_to(l0, (structure.count, ne)), node_active
-
-
-def chord(structure, params, length):
-    """RU-to-RU chord (m) of main tethers of ``length``: ``2 (r + L) sin(pi / m)``."""
-    return config.aux_chord(params.hub_radius, length, structure.count)
-
-
-def _deployed_parts(structure, params, coeffs, segment):
-    """Lengths and masses of a deploying sail in ``segment``, and their rates: ``(parts, rate_parts, aux_rate_a)``.
-
-    The main tethers' root elements grow at the reel speed; the aux tethers
-    leave reels in the remote units, so their two end elements grow by half
-    the chord's growth each (``aux_rate_a`` (m_aux, Na) m/s of it at each
-    element's first end), and the remote units lose the aux tether they pay
-    out; the main reels at the anchors lose what they pay out.
-    """
-    s, p = structure, params
-    m, na = s.count, s.aux_elements
-    zeros_m = jnp.zeros(m)
-    l0_main, node_active = deployed_chain(s, p, segment.length, segment.active)
-    root = (jnp.arange(s.main_elements) == s.main_elements - segment.active)
-    l0_main_rate = jnp.broadcast_to(root * segment.rate, l0_main.shape)
-    sin = jnp.sin(jnp.pi / m)
-    at_a, at_b = 0.5 * (jnp.arange(na) == 0), 0.5 * (jnp.arange(na) == na - 1)
-    grown = chord(s, p, segment.length) - chord(s, p, p.deployment_initial_length)
-    shape = (s.aux_count, na)
-    l0_aux = jnp.broadcast_to(chord(s, p, p.deployment_initial_length) / na + grown * (at_a + at_b), shape)
-    aux_rate_a = jnp.broadcast_to(2.0 * sin * segment.rate * at_a, shape)
-    l0_aux_rate = jnp.broadcast_to(2.0 * sin * segment.rate * (at_a + at_b), shape)
-    stowed = p.aux_linear_density * (chord(s, p, p.deployment_final_length) - chord(s, p, segment.length))
-    ru_mass = zeros_m + p.remote_unit_mass + (stowed if s.aux else 0.0)
-    ru_mass_rate = zeros_m - (p.aux_linear_density * 2.0 * sin * segment.rate if s.aux else 0.0)
-    reel_mass = zeros_m + p.main_linear_density * (p.deployment_final_length - segment.length)
-    reel_mass_rate = zeros_m - p.main_linear_density * segment.rate
-    d = p.hub_height
-    parts = MassParts(s, p, d, coeffs, l0_main, l0_aux, ru_mass, reel_mass, node_active)
-    rate_parts = MassParts(s, p, d, coeffs, l0_main_rate, l0_aux_rate, ru_mass_rate, reel_mass_rate, node_active)
-    return parts, rate_parts, aux_rate_a
 
 
 def assemble(structure, params, segment=None):
@@ -509,7 +236,7 @@ def assemble(structure, params, segment=None):
     m, n = s.count, s.n_points
     coeffs = anchor_coefficients(p, s, d)
     if s.deployment:
-        parts, rate_parts, aux_rate_a = _deployed_parts(s, p, coeffs, segment)
+        parts, rate_parts, aux_rate_a = deployed_parts(s, p, coeffs, segment)
         t_ref = segment.t_ref
     else:
         if segment is None:
@@ -519,7 +246,7 @@ def assemble(structure, params, segment=None):
             parts = MassParts(s, p, d, coeffs, l0_main, l0_aux, zeros_m + p.remote_unit_mass, zeros_m,
                               jnp.ones(s.main_elements + 1))
         else:
-            parts = _deployed_parts(s, p, coeffs, segment)[0]
+            parts = deployed_parts(s, p, coeffs, segment)[0]
         rate_parts = eqx.tree_at(lambda x: (x.l0_main, x.l0_aux, x.ru_mass, x.reel_mass), parts,
                                  replace_fn=jnp.zeros_like)  # nothing moves
         aux_rate_a, t_ref = rate_parts.l0_aux, jnp.zeros(())
@@ -550,7 +277,7 @@ def assemble(structure, params, segment=None):
         mass=mass,
         mass_inv=mass_inv,
         mass_modes=modes,
-        first_moments=_first_moments(parts),
+        first_moments=first_moments(parts),
         inertia_b=hub.inertia_body(p.hub_mass, p.hub_radius, p.hub_height),
         ru_mass=parts.ru_mass,
         reel_mass=parts.reel_mass,
