@@ -201,3 +201,16 @@ def test_float64_is_required():
     finally:
         jax.config.update("jax_enable_x64", True)
     precision.require()
+
+
+def test_defaults_are_the_default_configs():
+    """``Structure()``, ``SolverOptions()``, ``Params()`` and ``Controls.defaults`` hold what the default config
+    gives: one source of defaults, the schema (a default changed in the schema alone moves them all)."""
+    model = model_from_config(es.default_config())
+    assert es.Structure() == model.structure
+    assert es.SolverOptions() == model.options
+    for field, value in zip(model.params.__dataclass_fields__, jax.tree.leaves(model.params)):
+        np.testing.assert_array_equal(np.asarray(getattr(Params(), field)), np.asarray(value), err_msg=field)
+    defaults = integrate.Controls.defaults(model.controls.duration)
+    for name in ("duration", "dt0", "rtol", "atol", "start"):
+        assert float(getattr(defaults, name)) == float(getattr(model.controls, name)), name

@@ -22,9 +22,10 @@ def package_version():
         return "unknown"
 
 
-def to_dataset(ts, obs, structure, cfg, info):
-    """Package saved observables (dict name -> (time, ...)) into a Dataset."""
-    coords = {
+def coordinates(ts, structure) -> dict:
+    """The coordinates of a run's Dataset (name -> (dim, values, attrs)): the saved times ``ts`` (s), tether
+    and aux indices, the axes and the constraint levels."""
+    return {
         "time": ("time", np.asarray(ts, float), {"units": "s", "long_name": "time since start"}),
         "tether": ("tether", np.arange(structure.count), {"units": "1", "long_name": "main tether index"}),
         "aux": ("aux", np.arange(structure.aux_count), {"units": "1", "long_name": "auxiliary tether index (RU i to RU i+1)"}),
@@ -32,10 +33,17 @@ def to_dataset(ts, obs, structure, cfg, info):
         "axis_inertial": ("axis_inertial", ["x", "y", "z"], {"long_name": "heliocentric ecliptic axis"}),
         "residual": ("residual", ["position", "velocity"], {"long_name": "constraint level"}),
     }
-    data = {
-        name: (("time",) + DIMS[name], np.asarray(value), {"units": UNITS[name], "long_name": DESCRIPTIONS[name]})
-        for name, value in obs.items()
-    }
+
+
+def variable_attrs(name: str) -> dict:
+    """A result variable's ``units`` and ``long_name`` (from the variables table)."""
+    return {"units": UNITS[name], "long_name": DESCRIPTIONS[name]}
+
+
+def to_dataset(ts, obs, structure, cfg, info):
+    """Package saved observables (dict name -> (time, ...)) into a Dataset."""
+    coords = coordinates(ts, structure)
+    data = {name: (("time",) + DIMS[name], np.asarray(value), variable_attrs(name)) for name, value in obs.items()}
     attrs = {"config": cfg.to_toml(), "esail_jax_version": package_version(), "title": "esail_jax run"}
     attrs.update(info)
     return xr.Dataset(data, coords=coords, attrs=attrs)

@@ -30,23 +30,29 @@ from . import hub
 from .mass import MassParts, first_moments, mass_action, mode_count
 from .reel import deployed_parts
 
+def _default(dotted):
+    """The schema's default of a config key."""
+    section, name = dotted.split(".")
+    return config.SCHEMA[section][name].default
+
+
 @dataclasses.dataclass(frozen=True)
 class Structure:
-    """Static model structure (hashable)."""
+    """Static model structure (hashable); the defaults are the default config's (``model.structure_from_config``)."""
 
-    count: int = 12
-    main_elements: int = 10
-    aux_elements: int = 4
-    aux: bool = True
-    main_lumped: bool = False
-    aux_lumped: bool = False
-    smooth_tension: bool = False
-    control_mode: str = "none"
-    smooth_saturation: bool = False
-    deployment: bool = False
-    nutation_damping: bool = False
-    wind_model: str = "constant"
-    voltage_law: object = "constant"  # "constant", "sail_angle" or a callable (esail_jax._model.voltage)
+    count: int = _default("main_tether.count")
+    main_elements: int = _default("main_tether.elements")
+    aux_elements: int = _default("aux_tether.elements")
+    aux: bool = _default("aux_tether.enabled")
+    main_lumped: bool = _default("main_tether.mass_matrix") == "lumped"
+    aux_lumped: bool = _default("aux_tether.mass_matrix") == "lumped"
+    smooth_tension: bool = _default("solver.tension_model") == "smooth"
+    control_mode: str = _default("control.mode")
+    smooth_saturation: bool = _default("control.saturation") == "smooth"
+    deployment: bool = _default("deployment.enabled")
+    nutation_damping: bool = _default("control.nutation_damping")
+    wind_model: str = _default("environment.wind_model")
+    voltage_law: object = _default("voltage_control.mode")  # a mode name, or a callable (esail_jax._model.voltage)
 
     @property
     def aux_count(self):

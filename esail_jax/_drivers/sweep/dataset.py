@@ -7,8 +7,8 @@ import json
 import numpy as np
 
 from ... import config as config_mod
-from ..._io.results import package_version
-from ..._io.variables import DESCRIPTIONS, DIMS, UNITS
+from ..._io.results import coordinates, package_version, variable_attrs
+from ..._io.variables import DIMS
 from ..._solvers.integrate import STATUS
 from ..failures import FailureMonitor, settle
 
@@ -46,23 +46,14 @@ def sweep_dataset(plan, out, chunk, n_devices, wall):
         status.append(st)
         message.append(msg)
     for name, value in masked.items():
-        data[name] = (("sweep", "time") + DIMS[name], value,
-                      {"units": UNITS[name], "long_name": DESCRIPTIONS[name]})
+        data[name] = (("sweep", "time") + DIMS[name], value, variable_attrs(name))
     data["status"] = ("sweep", np.asarray(status, object), {"units": "1", "long_name": f"member status ({', '.join(STATUS)})"})
     data["message"] = ("sweep", np.asarray(message, object), {"units": "1", "long_name": "what happened to the member"})
     data["t_end"] = ("sweep", np.asarray(t_end, np.float64), {"units": "s", "long_name": "time the member reached"})
     data["num_steps"] = ("sweep", np.asarray(steps, np.int64),
                          {"units": "1", "long_name": "solver steps (of the member's block in mode 'shared')"})
-    s = plan.structure
-    coords = {
-        "sweep": ("sweep", np.arange(n), {"long_name": "sweep member index"}),
-        "time": ("time", ts, {"units": "s", "long_name": "time since start"}),
-        "tether": ("tether", np.arange(s.count), {"units": "1", "long_name": "main tether index"}),
-        "aux": ("aux", np.arange(s.aux_count), {"units": "1", "long_name": "auxiliary tether index (RU i to RU i+1)"}),
-        "axis": ("axis", ["x", "y", "z"], {"long_name": "body axis (Xb, Yb, Zb)"}),
-        "axis_inertial": ("axis_inertial", ["x", "y", "z"], {"long_name": "heliocentric ecliptic axis"}),
-        "residual": ("residual", ["position", "velocity"], {"long_name": "constraint level"}),
-    }
+    coords = {"sweep": ("sweep", np.arange(n), {"long_name": "sweep member index"}),
+              **coordinates(ts, plan.structure)}
     for k, key in enumerate(plan.keys):
         values, attrs = _coordinate(key, [row[k] for row in plan.values])
         coords[key] = ("sweep", values, attrs)
