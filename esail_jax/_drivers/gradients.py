@@ -16,7 +16,7 @@ structure and options static, so ``jax.jit``, ``jax.grad``, ``jax.vmap`` and
 (and every config with the same structure). ``values`` is a dict mapping
 each ``wrt`` name to a float64 scalar.
 
-**Names.** ``wrt`` takes dotted config keys (:data:`CONFIG_KEYS`) or
+**Names.** ``wrt`` takes dotted config keys (:data:`esail_jax.config.DIFFERENTIABLE_KEYS`) or
 :class:`~esail_jax._model.system.Params` field names. A config key is mapped to the
 parameters it sets, with the chain rule: ``attitude.sail_angle_deg`` (deg)
 sets ``Params.sail_angle`` (rad), so its derivative is per degree;
@@ -71,7 +71,6 @@ from .simulate import solve
 from .._model.system import Params, Structure
 
 __all__ = [
-    "CONFIG_KEYS",
     "ObservablesFn",
     "Sensitivity",
     "SlackCrossingWarning",
@@ -81,8 +80,6 @@ __all__ = [
     "sensitivity",
 ]
 
-CONFIG_KEYS: Mapping[str, tuple[str, float]] = config_mod.DIFFERENTIABLE_KEYS
-"""Config key -> ``(Params field, factor)`` with ``Params.field = factor * value``: the keys ``wrt`` takes."""
 
 _PARAM_FIELDS = tuple(f.name for f in dataclasses.fields(Params))
 _COMPONENTS = {"axis": "xyz", "axis_inertial": "xyz"}
@@ -135,7 +132,7 @@ class ObservablesFn(eqx.Module):
         updates = {}
         for name in self.names:
             if name in values:
-                field, factor = CONFIG_KEYS.get(name, (name, 1.0))
+                field, factor = config_mod.DIFFERENTIABLE_KEYS.get(name, (name, 1.0))
                 v = jnp.asarray(values[name], jnp.float64)
                 updates[field] = v * factor if factor != 1.0 else v
         if not updates:
@@ -181,7 +178,7 @@ def observables_fn(
             ``max(ts)`` s at rtol = atol = 1e-8, and ``wrt`` names Params fields).
         options: static :class:`SolverOptions` (default: the config's).
         ts: saved times (s); default the config's ``output`` grid.
-        wrt: parameter names: dotted config keys (:data:`CONFIG_KEYS`,
+        wrt: parameter names: dotted config keys (:data:`esail_jax.config.DIFFERENTIABLE_KEYS`,
             chain rule applied) or Params field names.
         adjoint: ``"checkpoint"`` (reverse mode), ``"forward"`` (jvp/jacfwd)
             or ``"direct"`` (both, slower); overrides ``options.adjoint``.
@@ -233,9 +230,9 @@ def observables_fn(
         options = dataclasses.replace(options, max_steps=int(max_steps))
     base = {}
     for name in names:
-        field, factor = CONFIG_KEYS.get(name, (name, 1.0))
+        field, factor = config_mod.DIFFERENTIABLE_KEYS.get(name, (name, 1.0))
         value = getattr(params, field) / factor
-        if cfg is not None and name in CONFIG_KEYS and cfg[name] is not None:
+        if cfg is not None and name in config_mod.DIFFERENTIABLE_KEYS and cfg[name] is not None:
             value = float(cfg[name])
         base[name] = jnp.asarray(value, jnp.float64)
     model = Model(structure=structure, options=options, params=params, controls=controls,
@@ -416,7 +413,7 @@ def sensitivity(
         of: observable names, ``name`` or ``name.component`` (``x``/``y``/``z``
             or a 0-based tether index), e.g. ``"hub_omega_b.y"``.
         at: times (s).
-        wrt: dotted config keys (:data:`CONFIG_KEYS`) or Params fields.
+        wrt: dotted config keys (:data:`esail_jax.config.DIFFERENTIABLE_KEYS`) or Params fields.
         mode: ``"reverse"`` (checkpointed adjoint, one backward pass per
             observable and time) or ``"forward"`` (one tangent per parameter).
 
