@@ -232,7 +232,6 @@ def _cmd_tune(args: argparse.Namespace) -> int:
         raise UsageError("--params is required (comma-separated section.key names)")
     if not args.output:
         raise UsageError("-o/--output TUNED.toml is required")
-    keys = [k.strip() for k in args.params.split(",") if k.strip()]
     cfg = _resolve_config(args.config, args.set)
     out = Path(args.output)
     _check_output_path(out)
@@ -247,7 +246,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
 
     try:
         result = tune(
-            cfg, keys, objective=args.objective, optimizer=args.optimizer, steps=args.steps,
+            cfg, args.params, objective=args.objective, optimizer=args.optimizer, steps=args.steps,
             learning_rate=args.learning_rate, objective_kwargs=kwargs, callback=report, handle_signals=True,
         )
     except ConfigError as err:  # tune()'s own checks, in the command line's names

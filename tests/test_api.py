@@ -3,6 +3,7 @@
 No compile: everything here is host-side or a trace.
 """
 
+import dataclasses
 import math
 import pathlib
 import subprocess
@@ -209,8 +210,10 @@ def test_defaults_are_the_default_configs():
     model = model_from_config(es.default_config())
     assert es.Structure() == model.structure
     assert es.SolverOptions() == model.options
-    for field, value in zip(model.params.__dataclass_fields__, jax.tree.leaves(model.params)):
-        np.testing.assert_array_equal(np.asarray(getattr(Params(), field)), np.asarray(value), err_msg=field)
-    defaults = integrate.Controls.defaults(model.controls.duration)
+    defaults = Params()
+    for field in dataclasses.fields(Params):
+        np.testing.assert_array_equal(np.asarray(getattr(defaults, field.name)),
+                                      np.asarray(getattr(model.params, field.name)), err_msg=field.name)
+    controls = integrate.Controls.defaults(model.controls.duration)
     for name in ("duration", "dt0", "rtol", "atol", "start"):
-        assert float(getattr(defaults, name)) == float(getattr(model.controls, name)), name
+        assert float(getattr(controls, name)) == float(getattr(model.controls, name)), name

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 import xarray as xr
 
-import esail_jax._io.plot as ep
+from esail_jax import plot as ep
 from esail_jax.cli import main
 from esail_jax.config import Config
 from esail_jax._io.variables import DIMS

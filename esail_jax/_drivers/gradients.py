@@ -175,7 +175,8 @@ def observables_fn(
         model: a :class:`~esail_jax.Config`, or a
             :class:`~esail_jax._model.system.Structure` (then ``params`` and
             ``controls`` give the rest, defaults ``Params()`` and a run of
-            ``max(ts)`` s at rtol = atol = 1e-8, and ``wrt`` names Params fields).
+            ``max(ts)`` s at the default config's first step and tolerances,
+            ``Controls.defaults``, and ``wrt`` names Params fields).
         options: static :class:`SolverOptions` (default: the config's).
         ts: saved times (s); default the config's ``output`` grid.
         wrt: parameter names: dotted config keys (:data:`esail_jax.config.DIFFERENTIABLE_KEYS`,

@@ -150,7 +150,7 @@ class TuneResult:
         toml_path = Path(toml_path)
         history_path = Path(history_path) if history_path else toml_path.with_suffix(".history.csv")
         header = (
-            f"# tuned by esail_jax._drivers.tune: objective {self.objective}, optimizer {self.optimizer}, "
+            f"# tuned by esail_jax (es.tune): objective {self.objective}, optimizer {self.optimizer}, "
             f"{len(self.history) - 1} steps, loss {self.initial_loss:.6g} -> best {self.best_loss:.6g}"
             f"{f', interrupted by {self.interrupted}' if self.interrupted else ''}\n"
         )
@@ -300,7 +300,7 @@ def tune(
         learning rate (before any compilation).
     """
     if isinstance(params, str):
-        params = [p for p in params.split(",") if p]
+        params = [p.strip() for p in params.split(",") if p.strip()]
     keys = config_mod.differentiable_keys(params, "params", noun="tunable continuous parameter")
     if isinstance(objective, str):
         if objective not in OBJECTIVES:

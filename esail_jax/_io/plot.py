@@ -16,7 +16,7 @@ tether 0 for overlays (``tethers=`` chooses).
 
 Main entry points::
 
-    import esail_jax._io.plot as ep
+    from esail_jax import plot as ep
     paths = ep.figure_set("run.nc", "figures/")          # one PNG per figure + overview.png
     fig = ep.figure("thrust", [ds0, ds30], labels=["0 deg", "30 deg"])
     fig = ep.overview(sweep_ds)
