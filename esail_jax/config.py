@@ -18,6 +18,7 @@ from ._config.container import Config, Section, default_config, load_config, loa
 from ._config.params import (
     CONFIGURATION_OFFSET,
     DIFFERENTIABLE_KEYS,
+    HUB_CONTROL_TOLERANCE,
     PARAM_KEYS,
     RINGING_TOLERANCE,
     SHARED_STEP_KEYS,
@@ -39,7 +40,7 @@ from ._config.values import parse_override, parse_vary, split_dotted, suggest
 
 __all__ = [
     "CONFIGURATION_OFFSET", "DIFFERENTIABLE_KEYS", "FIXED_STEP_ONLY", "METHODS", "PARAM_KEYS",
-    "RINGING_TOLERANCE", "RULES", "SCHEMA", "SECTION_DOCS", "SHARED_STEP_KEYS", "SOLVER_CLASSES",
+    "HUB_CONTROL_TOLERANCE", "RINGING_TOLERANCE", "RULES", "SCHEMA", "SECTION_DOCS", "SHARED_STEP_KEYS", "SOLVER_CLASSES",
     "STRUCTURAL_KEYS", "TOLERANCE", "WARNINGS", "Config", "ConfigError", "Derivation", "Key", "Rule",
     "Section", "SolverChoice", "aux_chord", "aux_length", "default_config", "differentiable_keys",
     "iter_keys", "load_config", "load_config_text", "param_values", "parse_override", "parse_vary", "ringing",

@@ -7,7 +7,7 @@ import pytest
 
 import esail_jax as es
 from esail_jax.cli import main
-from esail_jax.config import RINGING_TOLERANCE, TOLERANCE, solver_choice
+from esail_jax.config import HUB_CONTROL_TOLERANCE, RINGING_TOLERANCE, TOLERANCE, solver_choice
 from esail_jax._model.model import model_from_config
 
 
@@ -18,7 +18,7 @@ def _cfg(**changes):
 @pytest.mark.parametrize(("changes", "method", "tol"), [
     ({}, "rk4", TOLERANCE),
     ({"control.mode": "hub+remote"}, "rk4", TOLERANCE),
-    ({"control.mode": "hub"}, "dopri8", TOLERANCE),
+    ({"control.mode": "hub"}, "dopri8", HUB_CONTROL_TOLERANCE),
     ({"initial.state": "unstretched"}, "dopri8", RINGING_TOLERANCE),
     ({"deployment.enabled": True}, "dopri8", RINGING_TOLERANCE),
     ({"deployment.enabled": True, "initial.state": "unstretched", "control.mode": "hub"}, "dopri8", RINGING_TOLERANCE),

@@ -21,8 +21,15 @@ from .rules import ringing
 from .schema import ConfigError, iter_keys
 from .values import split_dotted, suggest
 
-TOLERANCE = 1e-8
-"""``solver.rtol`` and ``solver.atol`` when unset, where the tethers' axial waves do not ring."""
+TOLERANCE = 5e-8
+"""``solver.rtol`` and ``solver.atol`` when unset, where the tethers' axial waves do not ring and the hub's
+torque does not drive them: the loosest on a half-decade grid at which every such case of the accuracy
+matrix holds the accuracy contract at least 2x inside (docs/accuracy.md)."""
+
+HUB_CONTROL_TOLERANCE = 1e-8
+"""``solver.rtol`` and ``solver.atol`` when unset under hub-torque control (``control.mode = 'hub'``), where the
+tethers do not ring: the short hub-control sails part from any reference at a chaos horizon, and a looser
+tolerance would part from it before (docs/accuracy.md)."""
 
 RINGING_TOLERANCE = 1e-11
 """``solver.rtol`` and ``solver.atol`` when unset, where they ring (:func:`~.rules.ringing`): the undamped
@@ -50,7 +57,8 @@ def solver_choice(cfg: Config) -> SolverChoice:
     cases), else ``"rk4"`` (from the spinning equilibrium the axial waves
     are not excited, and RK4 at its stability limit is the fastest at the
     same accuracy). Tolerances: as given, else :data:`RINGING_TOLERANCE`
-    where the waves ring and :data:`TOLERANCE` elsewhere. Only structural
+    where the waves ring, :data:`HUB_CONTROL_TOLERANCE` under hub-torque
+    control and :data:`TOLERANCE` elsewhere. Only structural
     keys decide, so every member of a sweep integrates alike.
     """
     why_ringing = ringing(cfg.sections())
@@ -64,11 +72,12 @@ def solver_choice(cfg: Config) -> SolverChoice:
     else:
         method, why = "rk4", ("chosen by 'auto': from the spinning equilibrium the tethers' axial waves are not "
                               "excited, and RK4 at its stability limit is the fastest method at the same accuracy")
-    unset = RINGING_TOLERANCE if why_ringing else TOLERANCE
+    unset = RINGING_TOLERANCE if why_ringing else HUB_CONTROL_TOLERANCE if cfg.control.mode == "hub" else TOLERANCE
     rtol = unset if cfg.solver.rtol is None else cfg.solver.rtol
     atol = unset if cfg.solver.atol is None else cfg.solver.atol
     if (cfg.solver.rtol is None or cfg.solver.atol is None) and cfg.solver.adaptive:
-        why += f"; tolerances unset: {unset:g}" + (" where the axial waves ring" if why_ringing else "")
+        where = " where the axial waves ring" if why_ringing else " under hub-torque control" if cfg.control.mode == "hub" else ""
+        why += f"; tolerances unset: {unset:g}{where}"
     return SolverChoice(method, rtol, atol, why)
 
 

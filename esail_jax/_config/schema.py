@@ -213,7 +213,7 @@ _SCHEMA: dict[str, dict[str, Key]] = {
     "solver": {
         "method": _s("auto", "Time integration method: auto (the default: chosen from the case, docs/model.md section 4: rk4 from the spinning equilibrium, dopri8 where the tethers' axial waves ring or the hub torque drives them), rk4 (the classical fourth-order Runge-Kutta method, adaptive; it damps the axial waves it steps over), another explicit Runge-Kutta method of diffrax (dopri8 resolves ringing axial waves), or a linearly implicit Rosenbrock-W method (ros34pw2, ros34pw3) with the tethers' axial stiffness implicit.", METHODS, structural=True),
         "adaptive": _b(True, "Adaptive step size (PID controller) or fixed steps of dt0.", structural=True),
-        "rtol": _f(None, "1", "Relative tolerance of the step-size controller; unset: 1e-8, or 1e-11 where the tethers' axial waves ring (a deployment, an unstretched start), which 1e-8 damps (docs/model.md section 4).", optional=True, lo=0.0, lo_open=True, hi=1.0, hi_open=True),
+        "rtol": _f(None, "1", "Relative tolerance of the step-size controller; unset: 5e-8; 1e-8 under hub-torque control (control.mode = 'hub'); 1e-11 where the tethers' axial waves ring (a deployment, an unstretched start), which looser tolerances damp (docs/model.md section 4, docs/accuracy.md).", optional=True, lo=0.0, lo_open=True, hi=1.0, hi_open=True),
         "atol": _f(None, "1", "Absolute tolerance of the step-size controller; unset: as rtol unset.", optional=True, **_POS),
         "dt0": _f(0.01, "s", "Initial (or fixed) step size.", **_POS),
         "max_steps": _i(10_000_000, "1", "Maximum number of solver steps.", lo=1, hi=1e12, structural=True),
