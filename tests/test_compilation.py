@@ -122,3 +122,65 @@ class TestCompileClock:
         assert outside > 0.0 and clock.loaded == 0
         jax.jit(lambda x: jnp.cos(x) - 2.0)(jnp.arange(5.0)).block_until_ready()  # not timed
         assert clock.seconds == outside
+
+
+class TestStoredPrograms:
+    """compilation.stored: a function's lowered program is kept in the store and a later process (here a
+    fresh wrapper, whose memory of programs is empty) calls it without tracing, with bitwise the same
+    results; what has no stable key is an ordinary jit."""
+
+    @staticmethod
+    def _counted():
+        traces = []
+
+        def damped(scale, state):
+            traces.append(1)
+            return {"y": state["x"] * jnp.exp(-scale["rate"] * state["t"]), "label": (state["x"].sum(),)}
+
+        return traces, damped
+
+    def test_a_second_process_calls_the_stored_program_without_tracing(self):
+        traces, damped = self._counted()
+        args = ({"rate": jnp.asarray(0.3), "name": "case"}, {"x": jnp.arange(4.0), "t": jnp.asarray(2.0)})
+        first = compilation.stored(damped)(*args)
+        assert len(traces) == 1
+        files = sorted(compilation.store_directory().glob("*damped*.bin"))
+        assert files, "the program was not stored"
+        second = compilation.stored(damped)(*args)  # a new wrapper: what a new process has
+        assert len(traces) == 1  # loaded, not traced
+        np.testing.assert_array_equal(second["y"], first["y"])
+        np.testing.assert_allclose(second["y"], np.arange(4.0) * np.exp(-0.3 * 2.0), rtol=1e-15)  # XLA's exp
+        again = compilation.stored(damped)({"rate": jnp.asarray(0.5), "name": "case"}, args[1])
+        assert len(traces) == 1  # a new traced value: the same program
+        np.testing.assert_allclose(again["y"], np.arange(4.0) * np.exp(-1.0), rtol=1e-15)
+
+    def test_a_new_static_value_or_shape_is_a_new_program(self):
+        traces, damped = self._counted()
+        call = compilation.stored(damped)
+        call({"rate": jnp.asarray(0.3), "name": "a"}, {"x": jnp.arange(4.0), "t": jnp.asarray(2.0)})
+        call({"rate": jnp.asarray(0.3), "name": "b"}, {"x": jnp.arange(4.0), "t": jnp.asarray(2.0)})
+        call({"rate": jnp.asarray(0.3), "name": "b"}, {"x": jnp.arange(5.0), "t": jnp.asarray(2.0)})
+        assert len(traces) == 3
+
+    def test_a_callable_static_input_is_not_stored(self):
+        traces, damped = self._counted()
+        before = set(compilation.store_directory().glob("*.bin")) if compilation.store_directory().exists() else set()
+        args = ({"rate": jnp.asarray(0.3), "law": lambda v: v}, {"x": jnp.arange(3.0), "t": jnp.asarray(1.0)})
+        out = compilation.stored(damped)(*args)
+        compilation.stored(damped)(*args)
+        assert len(traces) == 2  # traced in each "process"
+        assert set(compilation.store_directory().glob("*.bin")) == before
+        np.testing.assert_allclose(out["y"], np.arange(3.0) * np.exp(-0.3), rtol=1e-15)
+
+    def test_a_damaged_file_is_replaced(self, caplog):
+        traces, damped = self._counted()
+        args = ({"rate": jnp.asarray(0.7), "name": "damaged"}, {"x": jnp.arange(2.0), "t": jnp.asarray(1.0)})
+        compilation.stored(damped)(*args)
+        (path,) = [p for p in compilation.store_directory().glob("*damped*.bin")
+                   if p.stat().st_mtime >= max(q.stat().st_mtime for q in compilation.store_directory().glob("*.bin"))]
+        path.write_bytes(b"not a program")
+        out = compilation.stored(damped)(*args)
+        assert len(traces) == 2 and "ignoring the stored program" in caplog.text
+        np.testing.assert_allclose(out["y"], np.arange(2.0) * np.exp(-0.7), rtol=1e-15)
+        compilation.stored(damped)(*args)
+        assert len(traces) == 2  # the replacement loads

@@ -26,7 +26,7 @@ import numpy as np
 from .. import config as config_mod
 from .._model import initial
 from .._runtime import precision
-from .._runtime.compilation import CompileClock
+from .._runtime.compilation import CompileClock, stored
 from .._model.deployment import deployment_segments, first_system, solve_deploying
 from .._model.dynamics import State
 from .failures import FailureMonitor, settle
@@ -77,6 +77,22 @@ def solve(model: Model, y0=None) -> Solution:
     return integrate_system(system, y0, c.start, c.duration, ts, options=model.options, controls=c)
 
 
+@stored
+def _start_arrays(model: Model):
+    """:func:`start` as ``(q, qd)``, through the program store."""
+    y0 = start(model)
+    return y0.q, y0.qd
+
+
+@stored
+def _segment(model: Model, y0: State) -> dict:
+    """One segment's :func:`solve` as the dict the host driver reads, through the program store:
+    ``observables``, ``final`` ``(q, qd)``, ``t_end`` (s), ``status`` (an index of ``STATUS``), ``stats``."""
+    sol = solve(model, y0)
+    return {"observables": sol.observables, "final": (sol.final.q, sol.final.qd), "t_end": sol.t_end,
+            "status": status_code(sol.result), "stats": sol.stats}
+
+
 _STEP_COUNTS = ("num_steps", "num_accepted_steps", "num_rejected_steps")
 
 
@@ -125,21 +141,21 @@ class _Run:
                              jnp.asarray(window)))
         with self.clock.timing():
             if self.y0 is None:
-                self.y0 = start(self.model)
-            sol = solve(chunk, self.y0)  # compiles on first use (or loads it from the cache)
+                self.y0 = State(*_start_arrays(self.model))
+            sol = _segment(chunk, self.y0)  # compiles on first use (or loads it from the store and the cache)
         if not self.segments:
             hint = " (Ctrl-C stops and keeps the result)" if Watch.wakeup_fd is not None else ""
             cached = f" ({self.clock.loaded} loaded from the compilation cache)" if self.clock.loaded else ""
             log.info("esail: compiled in %.1f s%s; integrating t = %g .. %g s%s",
                      self.compile_time, cached, self.t_now, self.duration, hint)
         self.segments += 1
-        obs = jax.tree.map(np.asarray, sol.observables)
-        self.stats += [int(sol.stats[k]) for k in _STEP_COUNTS]
-        t_end = float(sol.t_end)
+        obs = jax.tree.map(np.asarray, sol["observables"])
+        self.stats += [int(sol["stats"][k]) for k in _STEP_COUNTS]
+        t_end = float(sol["t_end"])
         keep = np.arange(self.window) < count
         keep &= window <= t_end * (1 + 1e-12) + 1e-12
         times, piece = window[keep], {k: v[keep] for k, v in obs.items()}
-        status = STATUS[int(status_code(sol.result))]
+        status = STATUS[int(sol["status"])]
         if status == "max_steps" and self.stats[0] < self.max_steps:
             status = "ok"  # the segment's steps are done; the next call goes on from t_end
         if status == "ok" and t_end <= self.t_now < t_stop:
@@ -149,7 +165,7 @@ class _Run:
         if self.status in ("slack", "constraint"):  # the run ends at the save that failed
             t_end = float(times[-1])
         self.pieces.append((times, piece))
-        self.y0, self.t_now = sol.final, t_end
+        self.y0, self.t_now = State(*sol["final"]), t_end
 
     def interrupt_if_asked(self, stop_at):
         """Stop (status ``interrupted``) on a caught signal or at ``stop_at`` (s), unless already done."""

@@ -18,17 +18,36 @@ between segments, and :func:`esail_jax._solvers.integrate.integrate` turns diffr
 run-time input checks into NaNs); nor do sweeps run without signal
 handling. ``esail sweep`` and tuning ask the host from inside their solves
 whether to stop, so they compile in every process.
+
+Before JAX can look an executable up it must trace and lower the function
+(~3 s each for the paper's start and solve), which is most of a cached
+start. :func:`stored` keeps a function's lowered program (StableHLO, by
+``jax.export``) in a store beside the cache, keyed by everything that
+decides it, so a later process calls it without tracing; its executable
+still comes from the persistent cache. ``es.simulate`` runs its start and
+its segments through it.
 """
 
 from __future__ import annotations
 
+import functools
+import hashlib
+import logging
 import os
 import threading
+from collections import OrderedDict
+from collections.abc import Callable
 from contextlib import contextmanager
+from importlib import metadata
+from pathlib import Path
 
+import equinox as eqx
 import jax
 
-__all__ = ["CompileClock", "MAX_BYTES", "cache_directory", "chosen_directory", "configure_cache"]
+__all__ = ["CompileClock", "MAX_BYTES", "STORE_FILES", "cache_directory", "chosen_directory", "configure_cache",
+           "stored"]
+
+log = logging.getLogger(__name__)
 
 ENVIRONMENT = "ESAIL_JAX_CACHE"
 OFF = ("off", "0", "false", "no")
@@ -121,3 +140,106 @@ class CompileClock:
                 total += end - max(start, reach)
                 reach = end
         return total
+
+
+# --------------------------------------------------------------------------
+# Lowered programs kept across processes
+
+STORE_FILES = 64
+"""The store keeps the most recently used this many programs (a solve's is ~1-3 MB)."""
+
+HELD_PROGRAMS = 8
+"""A process holds the programs of this many most recently called keys per function (each holds its module)."""
+
+_VERSIONED = ("jax", "jaxlib", "equinox", "diffrax", "lineax", "optimistix")
+
+
+@functools.cache
+def code_version() -> str:
+    """A digest of what a lowered program depends on besides its inputs: this package's sources,
+    the versions of JAX and the libraries it traces through, ``XLA_FLAGS``, x64 and the backend."""
+    digest = hashlib.sha256()
+    for source in sorted(Path(__file__).resolve().parent.parent.rglob("*.py")):
+        digest.update(source.read_bytes())
+    for name in _VERSIONED:
+        digest.update(f"{name}={metadata.version(name)};".encode())
+    digest.update(f"{os.environ.get('XLA_FLAGS', '')};{jax.config.jax_enable_x64};{jax.default_backend()}".encode())
+    return digest.hexdigest()
+
+
+def store_directory() -> Path | None:
+    """The directory of the program store: ``programs/`` in the compilation cache's directory (None: the
+    cache is off or not a local directory). JAX's cache keeps only files of its own names there."""
+    cache = cache_directory()
+    return None if cache is None or "://" in cache else Path(cache) / "programs"
+
+
+def stored(fn: Callable) -> Callable:
+    """``fn`` (a function of pytrees returning dicts, tuples and lists of arrays) jitted, its lowered
+    program kept in :func:`store_directory` and called from there by a later process without tracing.
+
+    The arrays of the arguments are traced; everything else in them is
+    static and, with their shapes and dtypes, :func:`code_version` and
+    ``fn``'s name, keys the stored program. Where a static input has no
+    stable text (a Python callable: its text holds an address), where the
+    cache is off, or where JAX cannot export the program, the call is an
+    ordinary jit. Results are those of ``jax.jit(fn)`` to the bit.
+    """
+    programs: OrderedDict = OrderedDict()
+
+    @functools.wraps(fn)
+    def call(*args):
+        dynamic, static = eqx.partition(args, eqx.is_array)
+        leaves, dynamic_tree = jax.tree.flatten(dynamic)
+        key = (dynamic_tree, jax.tree.structure(static), tuple(jax.tree.leaves(static)),
+               tuple((leaf.shape, str(leaf.dtype)) for leaf in leaves))
+        try:
+            program = programs.get(key)
+        except TypeError:  # an unhashable static input
+            return eqx.filter_jit(fn)(*args)
+        if program is None:
+            program = programs[key] = _program(fn, key, dynamic_tree, static, leaves)
+            while len(programs) > HELD_PROGRAMS:
+                programs.popitem(last=False)
+        programs.move_to_end(key)
+        return program(*leaves)
+
+    return call
+
+
+def _program(fn, key, dynamic_tree, static, leaves) -> Callable:
+    """The jitted program of ``fn`` for one key: loaded from the store, or traced (and stored)."""
+
+    def flat(*arrays):
+        return fn(*eqx.combine(jax.tree.unflatten(dynamic_tree, arrays), static))
+
+    directory, text = store_directory(), repr(key)
+    if directory is None or " at 0x" in text:
+        return jax.jit(flat)
+    name = f"{fn.__module__}.{fn.__qualname__}"
+    path = directory / f"{name}-{hashlib.sha256((code_version() + name + text).encode()).hexdigest()[:32]}.bin"
+    if path.exists():
+        try:
+            program = jax.export.deserialize(bytearray(path.read_bytes()))
+            path.touch()
+            return jax.jit(program.call)
+        except Exception as error:  # a damaged or foreign file: trace anew and replace it
+            log.warning("esail: ignoring the stored program %s (%s)", path, error)
+    try:
+        program = jax.export.export(jax.jit(flat))(*(jax.ShapeDtypeStruct(x.shape, x.dtype) for x in leaves))
+        _keep(path, program.serialize())
+    except Exception as error:  # JAX cannot export it (a host callback): an ordinary jit
+        log.debug("esail: %s not stored (%s)", name, error)
+        return jax.jit(flat)
+    return jax.jit(program.call)
+
+
+def _keep(path: Path, data: bytes) -> None:
+    """Write ``data`` at ``path`` atomically, then drop all but the :data:`STORE_FILES` most recently used programs."""
+    from .._io.files import write_atomically
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    write_atomically(path, lambda tmp: Path(tmp).write_bytes(data))
+    kept = sorted(path.parent.glob("*.bin"), key=lambda p: p.stat().st_mtime, reverse=True)
+    for old in kept[STORE_FILES:]:
+        old.unlink(missing_ok=True)
