@@ -138,20 +138,17 @@ def test_bad_failure_keys_are_refused_naming_the_key(key, value, words):
 def test_a_solve_that_makes_no_progress_fails_the_run(start, monkeypatch):
     """A segment's solve that returns where it began, status ok, would be called again forever:
     the run fails there instead, keeping what it saved."""
-    import equinox as eqx
-
     from esail_jax._drivers import simulate as simulate_module
 
-    real, calls = simulate_module.solve, []
+    real, calls = simulate_module._segment, []
 
     def stuck(model, y0):
         calls.append(1)
         if len(calls) > 3:
             raise RuntimeError("the solve was called again after it made no progress")
-        sol = real(model, y0)
-        return eqx.tree_at(lambda s: (s.t_end, s.final), sol, (model.controls.start, y0))
+        return {**real(model, y0), "t_end": model.controls.start, "final": (y0.q, y0.qd)}
 
-    monkeypatch.setattr(simulate_module, "solve", stuck)
+    monkeypatch.setattr(simulate_module, "_segment", stuck)
     ds = es.simulate(small_config(), y0=start)
     assert ds.attrs["status"] == "failed" and _time_in(ds.attrs["message"], "t = ") == [0.0]
     assert len(calls) == 1 and list(ds.time.values) == [0.0]
