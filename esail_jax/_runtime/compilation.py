@@ -192,7 +192,7 @@ def stored(fn: Callable) -> Callable:
         dynamic, static = eqx.partition(args, eqx.is_array)
         leaves, dynamic_tree = jax.tree.flatten(dynamic)
         key = (dynamic_tree, jax.tree.structure(static), tuple(jax.tree.leaves(static)),
-               tuple((leaf.shape, str(leaf.dtype)) for leaf in leaves))
+               tuple((leaf.shape, leaf.dtype) for leaf in leaves))
         try:
             program = programs.get(key)
         except TypeError:  # an unhashable static input
