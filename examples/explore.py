@@ -24,7 +24,6 @@ import numpy as np
 import esail_jax as es
 from esail_jax import plot as ep
 from esail_jax import observables_fn
-from esail_jax import solve
 
 try:  # in Jupyter, show the returned matplotlib figures inline (es.plot never imports pyplot)
     get_ipython().run_line_magic("matplotlib", "inline")  # noqa: F821
@@ -72,8 +71,7 @@ except es.ConfigError as err:
 t0 = time.perf_counter()
 ds = es.simulate(cfg)
 first_wall = time.perf_counter() - t0
-compiled = solve._cached._cache_size()
-print(f"first run: {first_wall:.1f} s wall (compile + solve); compiled solves: {compiled}")
+print(f"first run: {first_wall:.1f} s wall, {ds.attrs['compile_time']:.1f} s of it compiling (or loading from the cache)")
 print(es.summary(ds))
 ds
 
@@ -94,8 +92,8 @@ ep.figure("tensions", ds)
 #
 # Every continuous number (masses, lengths, spin rate, voltage, sail
 # angle, tolerances, gains...) is a traced JAX array, so a new value reuses
-# the compiled solve: the cache size does not change and the second run
-# costs only the integration.
+# the compiled solve: the second run compiles nothing and costs only the
+# integration.
 
 # %%
 faster = cfg.replace(**{"hub.spin_rate": 0.006})
@@ -103,8 +101,8 @@ t0 = time.perf_counter()
 ds_fast = es.simulate(faster)
 second_wall = time.perf_counter() - t0
 print(f"second run: {second_wall:.2f} s wall (first: {first_wall:.1f} s); "
-      f"compiled solves: {solve._cached._cache_size()}")
-assert solve._cached._cache_size() == compiled, "a new parameter value must not recompile"
+      f"compiling: {ds_fast.attrs['compile_time']:.1f} s")
+assert ds_fast.attrs["compile_time"] == 0.0, "a new parameter value must not recompile"
 ep.figure("spin_rates", {"0.004 rad/s": ds, "0.006 rad/s": ds_fast})
 
 # %% [markdown]

@@ -75,7 +75,7 @@ def test_notebook_executes_without_errors(tmp_path):
     errors = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", ()) if o.output_type == "error"]
     assert not errors
     text = "".join(o.get("text", "") for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", ()))
-    assert "status: ok" in text and "compiled solves: 1" in text
+    assert "status: ok" in text and "compiling: 0.0 s" in text  # the second run compiles nothing
     images = [o for c in nb.cells for o in c.get("outputs", ()) if "image/png" in o.get("data", {})]
     assert len(images) >= 3  # the tension, spin-rate and sweep thrust figures displayed inline
 

@@ -123,7 +123,8 @@ def test_a_constant_voltage_law_reproduces_the_default():
     # components near zero (the hub's transverse rate, ~1e-8 rad/s) get the same round-off
     # in absolute terms (measured 3.3e-15 rad/s, 8e-13 of the spin rate): atol 1e-10 of each
     # series' largest value
-    cfg = sail(**{"output.duration": 120.0, "output.save_interval": 30.0})
+    # (at rtol 1e-8; at the default 5e-8 the same two paths part by 3e-7 of a tension by 120 s, measured)
+    cfg = sail(**{"output.duration": 120.0, "output.save_interval": 30.0, "solver.rtol": 1e-8, "solver.atol": 1e-8})
     a = es.simulate(cfg)
     b = es.simulate(cfg, voltage_law=lambda inputs: jnp.full(4, inputs.params.voltage))
     for name in ("spin_rate", "hub_omega_b", "tension_main", "coning_angle", "sail_angle", "r_cm_b"):

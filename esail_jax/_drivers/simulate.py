@@ -10,7 +10,9 @@ the progress bar, acts on signals, checks for
 numerical failures (:mod:`esail_jax._drivers.failures`) and writes checkpoints, then
 packages the saved observables into an ``xarray.Dataset``. The solve never
 calls the host, so JAX's persistent compilation cache keeps it for the next
-process (:mod:`esail_jax._runtime.compilation`).
+process, and the start and the segments go through the program store
+(:func:`esail_jax._runtime.compilation.stored`), so that process does not
+trace them again.
 """
 
 import dataclasses
