@@ -22,8 +22,8 @@ whether to stop, so they compile in every process.
 Before JAX can look an executable up it must trace and lower the function
 (~3 s each for the paper's start and solve), which is most of a cached
 start. :func:`stored` keeps a function's lowered program (StableHLO, by
-``jax.export``) in a store beside the cache, keyed by everything that
-decides it, so a later process calls it without tracing; its executable
+``jax.export``) in ``programs/`` of the cache's directory, keyed by
+everything that decides it, so a later process calls it without tracing; its executable
 still comes from the persistent cache. ``es.simulate`` runs its start and
 its segments through it.
 """
@@ -44,8 +44,8 @@ from pathlib import Path
 import equinox as eqx
 import jax
 
-__all__ = ["CompileClock", "MAX_BYTES", "STORE_FILES", "cache_directory", "chosen_directory", "configure_cache",
-           "stored"]
+__all__ = ["CompileClock", "MAX_BYTES", "STORE_FILES", "cache_directory", "chosen_directory", "code_version",
+           "configure_cache", "store_directory", "stored"]
 
 log = logging.getLogger(__name__)
 
@@ -146,7 +146,7 @@ class CompileClock:
 # Lowered programs kept across processes
 
 STORE_FILES = 64
-"""The store keeps the most recently used this many programs (a solve's is ~1-3 MB)."""
+"""The store keeps the most recently used this many programs (the paper's solve is ~0.2 MB)."""
 
 HELD_PROGRAMS = 8
 """A process holds the programs of this many most recently called keys per function (each holds its module)."""
