@@ -72,11 +72,15 @@ def solver_choice(cfg: Config) -> SolverChoice:
     else:
         method, why = "rk4", ("chosen by 'auto': from the spinning equilibrium the tethers' axial waves are not "
                               "excited, and RK4 at its stability limit is the fastest method at the same accuracy")
-    unset = RINGING_TOLERANCE if why_ringing else HUB_CONTROL_TOLERANCE if cfg.control.mode == "hub" else TOLERANCE
+    if why_ringing:
+        unset, where = RINGING_TOLERANCE, " where the axial waves ring"
+    elif cfg.control.mode == "hub":
+        unset, where = HUB_CONTROL_TOLERANCE, " under hub-torque control"
+    else:
+        unset, where = TOLERANCE, ""
     rtol = unset if cfg.solver.rtol is None else cfg.solver.rtol
     atol = unset if cfg.solver.atol is None else cfg.solver.atol
     if (cfg.solver.rtol is None or cfg.solver.atol is None) and cfg.solver.adaptive:
-        where = " where the axial waves ring" if why_ringing else " under hub-torque control" if cfg.control.mode == "hub" else ""
         why += f"; tolerances unset: {unset:g}{where}"
     return SolverChoice(method, rtol, atol, why)
 

@@ -186,6 +186,7 @@ def stored(fn: Callable) -> Callable:
     ordinary jit. Results are those of ``jax.jit(fn)`` to the bit.
     """
     programs: OrderedDict = OrderedDict()
+    unkeyed = eqx.filter_jit(fn)  # for static inputs that cannot key a dict
 
     @functools.wraps(fn)
     def call(*args):
@@ -196,7 +197,7 @@ def stored(fn: Callable) -> Callable:
         try:
             program = programs.get(key)
         except TypeError:  # an unhashable static input
-            return eqx.filter_jit(fn)(*args)
+            return unkeyed(*args)
         if program is None:
             program = programs[key] = _program(fn, key, dynamic_tree, static, leaves)
             while len(programs) > HELD_PROGRAMS:
