@@ -59,6 +59,14 @@ _LAZY = {
     "TuneResult": ("_drivers.tune", "TuneResult"),
     "OBJECTIVES": ("_drivers.tune", "OBJECTIVES"),
     "read_history": ("_drivers.tune", "read_history"),
+    # linear modes and stability
+    "modes": ("_drivers.modes", "modes"),
+    "campbell": ("_drivers.modes", "campbell"),
+    "floquet": ("_drivers.modes", "floquet"),
+    "stability_map": ("_drivers.modes", "stability_map"),
+    "mode_sensitivity": ("_drivers.modes", "mode_sensitivity"),
+    "excited_state": ("_drivers.modes", "excited_state"),
+    "ModesWarning": ("_drivers.modes", "ModesWarning"),
     # results and plots
     "summary": ("_io.results", "summary"),
     "write_dataset": ("_io.results", "write_dataset"),

@@ -1,4 +1,4 @@
-"""The ``esail`` command line: run, sweep, sensitivity, tune, plot, check, resume.
+"""The ``esail`` command line: run, sweep, sensitivity, tune, modes, plot, check, resume.
 
 Exit status: 0 on success, 2 on a bad command line or config (one line
 ``error: ...`` on stderr, no traceback), 1 on a numerical failure.
@@ -317,6 +317,41 @@ def _cmd_sensitivity(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _cmd_modes(args: argparse.Namespace) -> int:
+    """Print the sail's lowest linear modes (and with --floquet its Floquet multipliers); write them as NetCDF."""
+    if args.top < 1:
+        raise UsageError(f"--top = {args.top}: must be >= 1")
+    out = Path(args.output)
+    _check_output_path(out)
+    cfg = _resolve_config(args.config, args.set)
+    from esail_jax._drivers import modes
+    from esail_jax._io.results import write_dataset
+
+    ds = modes.modes(cfg)
+    shown = ds.where(~ds.label.str.startswith("rigid"), drop=True).isel(mode=slice(0, args.top))
+    print(f"{ds.sizes['mode']} modes in the frame spinning at {ds.attrs['spin_rate']:.6g} rad/s "
+          f"({int((ds.label.str.startswith('rigid')).sum())} rigid); the lowest {shown.sizes['mode']} others:")
+    print(f"{'mode':>5} {'rad/s':>11} {'Hz':>11} {'period s':>10} {'damping':>9} {'harm':>4}  what moves")
+    for k in range(shown.sizes["mode"]):
+        row = shown.isel(mode=k)
+        print(f"{int(row.mode):5d} {float(row.frequency):11.5g} {float(row.frequency_hz):11.4g} "
+              f"{float(row.period):10.4g} {float(row.damping_ratio):9.2g} {int(row.harmonic):4d}  {str(row.label.values)}")
+    if args.floquet:
+        fl = modes.floquet(cfg)
+        print(f"Floquet over {fl.attrs['periods']} x {fl.attrs['period']:.6g} s from the {fl.attrs['start']} start: "
+              f"largest growth {fl.attrs['max_growth_rate']:.4g} 1/s ({'stable' if fl.attrs['stable'] else 'UNSTABLE'}; "
+              f"modes above {fl.attrs['resolved_frequency']:.3g} rad/s are damped by the RK4 steps)")
+        for k in range(min(args.top, fl.sizes["multiplier"])):
+            row = fl.isel(multiplier=k)
+            print(f"  |mu| = {float(row.magnitude):.6g}, growth {float(row.growth_rate):.4g} 1/s, "
+                  f"e-folding {float(row.e_folding):.4g} s: {str(row.label.values)}")
+        ds = ds.assign({f"floquet_{name}": fl[name].rename(multiplier="multiplier") for name in
+                        ("magnitude", "growth_rate", "label")})
+    write_dataset(ds, out)
+    print(f"wrote {out}")
+    return EXIT_OK
+
+
 def _cmd_plot(args: argparse.Namespace) -> int:
     """Draw the paper's figure set for one or more run files (overlaid) as PNGs."""
     from esail_jax._io import plot
@@ -447,6 +482,16 @@ def build_parser() -> argparse.ArgumentParser:
     _add_set(sens)
     sens.set_defaults(func=_cmd_sensitivity)
 
+    modes_p = sub.add_parser("modes", help="the sail's linear modes about its spinning equilibrium")
+    modes_p.add_argument("config", metavar="CONFIG", nargs="?", help="a TOML file (default: the paper's sail)")
+    modes_p.add_argument("-o", "--output", default="esail_modes.nc", metavar="MODES.nc",
+                         help="result file (default: esail_modes.nc)")
+    modes_p.add_argument("--top", type=int, default=20, help="how many of the lowest non-rigid modes to print")
+    modes_p.add_argument("--floquet", action="store_true",
+                         help="also the Floquet multipliers over one period of the motion from the start")
+    _add_set(modes_p)
+    modes_p.set_defaults(func=_cmd_modes)
+
     plot = sub.add_parser("plot", help="draw the paper's figures for a run (several runs: overlaid)")
     plot.add_argument("run_files", nargs="+", metavar="RUN.nc",
                       help="result files; a sweep file overlays its members")
@@ -481,7 +526,7 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_OK if exit_.code is None else int(exit_.code)
     if args.command is None:
         parser.print_usage(sys.stderr)
-        _error("a command is required (run, sweep, sensitivity, tune, plot, check, resume)")
+        _error("a command is required (run, sweep, sensitivity, tune, modes, plot, check, resume)")
         return EXIT_USAGE
     try:
         with warnings.catch_warnings():
