@@ -252,3 +252,29 @@ def test_cli_modes_prints_the_table_and_writes_the_file(tmp_path, capsys):
     with xr.open_dataset(out, engine="h5netcdf") as ds:
         assert "frequency" in ds and ds.frequency.attrs["units"] == "rad/s"
     assert cli_main(["modes", "--top", "0", "-o", str(out)]) == 2
+
+
+def test_the_modes_figures_draw(small_modes, tmp_path):
+    from esail_jax import plot as ep
+    import xarray as xr
+
+    c = es.campbell(small(), "hub.mass", [800.0, 1200.0], max_frequency=0.3)
+    tilt = int(np.flatnonzero(small_modes.label.values == "hub tilt")[0])
+    grid = xr.Dataset({"max_growth_rate": (("a", "b"), [[0.0, 0.01], [0.02, 0.0]]),
+                       "stable": (("a", "b"), [[True, False], [False, True]])},
+                      coords={"a": [1.0, 2.0], "b": [3.0, 4.0]}, attrs={"threshold": 1e-6})
+    figures = {"spectrum": ep.spectrum(small_modes), "shape": ep.mode_shape(small_modes, tilt),
+               "campbell": ep.campbell_diagram(c, max_frequency=0.3), "map": ep.stability_figure(grid)}
+    for name, fig in figures.items():
+        path = ep.save(fig, tmp_path / f"{name}.png")
+        assert path.stat().st_size > 10_000, name  # a drawn figure, not a blank canvas
+
+
+def test_a_stability_map_over_hub_mass_finds_the_heavy_hub_stable():
+    # the map's hub-tilt growth per point: the paper's hub (1000 kg) ringing at 4 m grows (the
+    # Floquet test above), a 100x heavier one does not; threshold 1e-3 1/s (an e-folding of 17 min)
+    m = es.stability_map(small(), {"hub.mass": [1000.0, 1e5], "remote_unit.mass": [1.5]},
+                         excite=("remote-unit bounce", 4.0), threshold=1e-3)
+    tilt = m.growth_rate.sel(label="hub tilt").values[:, 0]
+    assert tilt[0] > 1e-3 > tilt[1]
+    assert m.max_growth_rate.values[0, 0] >= tilt[0]

@@ -20,6 +20,7 @@ host takes the eigenvalues (LAPACK through SciPy) and packages them.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import warnings
 from collections.abc import Mapping, Sequence
@@ -77,7 +78,8 @@ def _spin_period(omega):
 
 def _averaged_jacobian(system, x0, omega, phases):
     """The reduced Jacobian (2r, 2r) averaged over ``phases`` equally spaced times of the spin period."""
-    times = _spin_period(omega) * jnp.arange(phases) / phases
+    period = _spin_period(omega)
+    times = jnp.where(jnp.isfinite(period), period, 0.0) * jnp.arange(phases) / phases  # a sail at rest: t = 0
     mats, leaks = jax.lax.map(lambda t: linear.reduced_jacobian(t, x0, system, omega), times)
     return jnp.mean(mats, axis=0), jnp.max(leaks)
 
@@ -88,12 +90,15 @@ def _linearised(model: Model, phases: int) -> dict:
     system = assemble(model.structure, model.params)
     x0, omega = _equilibrium_point(system)
     jac, leak = _averaged_jacobian(system, x0, omega, phases)
-    field = linear.rotating_field(0.0, x0, system, omega)
     n = x0.shape[0] // 6
-    scale = jnp.sum(omega * omega) * (model.params.hub_radius + model.params.main_length)
+    accel = linear.rotating_field(0.0, x0, system, omega)[3 * n :].reshape(n, 3)
+    q = x0[: 3 * n].reshape(n, 3)
+    centripetal = jnp.cross(omega, jnp.cross(omega, q))
+    # the tethers' force residual (the hub's shows as a drift of the whole sail, which the rigid modes absorb)
+    residual = jnp.max(jnp.abs((system.mass @ accel)[4:])) / jnp.max(jnp.abs(system.mass[4:, 4:] @ centripetal[4:]))
     return {"jacobian": jac, "leak": leak, "x0": x0, "omega": omega, "basis": linear.tangent_basis(x0),
-            "mass": system.mass, "residual": jnp.max(jnp.abs(field[3 * n:])) / scale,
-            "ru_mass": system.ru_mass, "inertia": system.inertia_b, "hub_mass": model.params.hub_mass}
+            "mass": system.mass, "residual": residual,
+            "inertia": system.inertia_b, "hub_mass": model.params.hub_mass}
 
 
 def _phases(cfg: Config) -> int:
@@ -111,7 +116,6 @@ class _Layout:
 
     count: int
     elements: int
-    aux_points: int
     q0: np.ndarray  # (n, 3) equilibrium positions
     mass: np.ndarray  # (n, n)
     inertia: np.ndarray  # (3, 3) hub, body axes
@@ -129,14 +133,16 @@ class _Layout:
         nodes = q0[4 : 4 + m * ne].reshape(m, ne, 3)
         perp = nodes - np.einsum("mei,i->me", nodes, axis)[..., None] * axis
         radial = perp / np.linalg.norm(perp, axis=-1, keepdims=True)
-        return cls(m, ne, n - 4 - m * ne, q0, np.asarray(lin["mass"]), np.asarray(lin["inertia"]),
+        return cls(m, ne, q0, np.asarray(lin["mass"]), np.asarray(lin["inertia"]),
                    float(lin["hub_mass"]), axis, radial)
 
+    @functools.cached_property
     def directions(self):
         """Unit vectors (m, Ne, 3 directions, 3) of the local axial, in-plane and out-of-plane directions."""
         axis = np.broadcast_to(self.axis, self.radial.shape)
         return np.stack([self.radial, np.cross(axis, self.radial), axis], axis=2)
 
+    @functools.cached_property
     def rigid_fields(self):
         """The six rigid motions of the whole sail (6, n, 3): translations, then rotations about the hub CM."""
         arms = self.q0 - self.q0[0]
@@ -168,7 +174,7 @@ def _energy_shares(layout, shape):
     parts = hub * parts / max(np.sum(parts), 1e-300)
     out["hub translation"], out["hub spin"], out["hub tilt"] = parts
     # main tethers: local directions; the last node carries the remote unit
-    dirs = layout.directions()
+    dirs = layout.directions
     x = shape[4 : 4 + m * ne].reshape(m, ne, 3)
     f = mx[4 : 4 + m * ne].reshape(m, ne, 3)
     comp = np.real(np.conj(np.einsum("mekj,mej->mek", dirs, x)) * np.einsum("mekj,mej->mek", dirs, f))
@@ -183,7 +189,7 @@ def _energy_shares(layout, shape):
 
 def _rigid_share(layout, shape):
     """Mass-weighted share (translation, rotation) of a position shape (n, 3) that is rigid motion of the sail."""
-    fields = layout.rigid_fields()
+    fields = layout.rigid_fields
     mf = np.einsum("ij,kjl->kil", layout.mass, fields)
     gram = np.einsum("kil,hil->kh", fields, mf)
     rhs = np.einsum("kil,il->k", mf, shape)
@@ -197,7 +203,7 @@ def _harmonic(layout, shape):
     """The nodal harmonic (-m/2, m/2] of the main tethers' local shape: 0 all tethers in phase."""
     m, ne = layout.count, layout.elements
     x = shape[4 : 4 + m * ne].reshape(m, ne, 3)
-    local = np.einsum("mekj,mej->mek", layout.directions(), x)
+    local = np.einsum("mekj,mej->mek", layout.directions, x)
     power = np.sum(np.abs(np.fft.fft(local, axis=0)) ** 2, axis=(1, 2))
     k = int(np.argmax(power))
     return k - m if k > m // 2 else k
@@ -243,7 +249,7 @@ def _adapted(lin, layout, lam, vectors):
     out = vectors.copy()
     chol = np.linalg.cholesky(np.kron(layout.mass, np.eye(3)))
     m, ne = layout.count, layout.elements
-    dirs = layout.directions()
+    dirs = layout.directions
     for sl in _clusters(lam):
         if sl.stop - sl.start < 2:
             continue
@@ -341,9 +347,11 @@ def modes(cfg: Config | None = None) -> xr.Dataset:
     ds = _modes_dataset(cfg, lin)
     if ds.attrs["equilibrium_residual"] > RESIDUAL:
         warnings.warn(
-            f"the equilibrium is not at rest in the co-rotating frame (residual {ds.attrs['equilibrium_residual']:.2g} "
-            "of the centripetal acceleration: the thrust); these are the modes of the linearisation averaged "
-            "over the spin, its periodic part is floquet's", ModesWarning, stacklevel=2)
+            f"the equilibrium is not at rest in the co-rotating frame (its force residual is "
+            f"{ds.attrs['equilibrium_residual']:.2g} of the largest centripetal force{': the thrust' if cfg.environment.thrust else ''}); "
+            "these are the modes of the linearisation"
+            + (" averaged over the spin, its periodic part is floquet's" if cfg.environment.thrust else ""),
+            ModesWarning, stacklevel=2)
     return ds
 
 
@@ -365,7 +373,7 @@ def _modes_dataset(cfg, lin):
     shapes = _positions(lin, vecs)
     labels, shares, rigid, harmonic = _describe(layout, shapes)
     m, ne = layout.count, layout.elements
-    local = np.array([np.einsum("mekj,mej->mek", layout.directions(),
+    local = np.array([np.einsum("mekj,mej->mek", layout.directions,
                                 _normalised(s)[4 : 4 + m * ne].reshape(m, ne, 3)) for s in shapes])
     dims = ("mode", "tether", "node", "direction")
     data = {
@@ -382,7 +390,7 @@ def _modes_dataset(cfg, lin):
     attrs = {
         "frame": "co-rotating with the spinning equilibrium",
         "spin_rate": float(np.linalg.norm(lin["omega"])),
-        "equilibrium_residual": float(lin["residual"]),
+        "equilibrium_residual": float(lin["residual"]),  # the tethers' |M a| / |M w x (w x q)|, largest entries
         "tangent_leak": float(lin["leak"]),
         "phases_averaged": _phases(cfg),
         "config": cfg.to_toml() if hasattr(cfg, "to_toml") else "",
@@ -432,7 +440,10 @@ def _monodromy(model: Model, sub: jax.Array, offset: jax.Array) -> dict:
 
 
 def _floquet_model(model: Model, period: float, periods: int, steps: int, max_steps: int) -> Model:
-    """``model`` integrated with fixed RK4 steps over ``periods`` periods, differentiable in forward mode."""
+    """``model`` integrated with fixed RK4 steps over ``periods`` periods, differentiable in forward mode.
+
+    ``max_steps`` is static (it sizes the compiled loop): :func:`floquet` rounds it up to a power of
+    two, so that the points of a :func:`stability_map` share a few compiled programs."""
     options = dataclasses.replace(model.options, method="rk4", adaptive=False, adjoint="forward",
                                   max_steps=int(max_steps))
     duration = period * periods
@@ -452,7 +463,8 @@ def _bounce_period(ds: xr.Dataset) -> float:
 
 def _excitation(cfg, lin, ds, index, amplitude):
     """Chart coordinates (2r,) of the equilibrium displaced along mode ``index`` (real part, at rest), its
-    largest node displacement ``amplitude`` m. ``index`` may be a label (:data:`GROUPS`): the lowest
+    largest node displacement ``amplitude`` m, or ``"unstretched"``: the remote units' stretch from the
+    tethers' nominal length (the swing the paper's start gives the bounce). ``index`` may be a label (:data:`GROUPS`): the lowest
     mode of that label with all tethers in phase (harmonic 0), or else the lowest of that label."""
     if isinstance(index, str):
         if index not in GROUPS:
@@ -464,8 +476,15 @@ def _excitation(cfg, lin, ds, index, amplitude):
         index = int(in_phase[0] if in_phase.size else found[0])
     if not (isinstance(index, (int, np.integer)) and 0 <= index < ds.sizes["mode"]):
         raise ConfigError(f"excite: mode {index!r} must be an index of modes() (0 .. {ds.sizes['mode'] - 1})")
+    if amplitude == "unstretched":
+        n = lin["mass"].shape[0]
+        q0 = np.asarray(lin["x0"][: 3 * n]).reshape(n, 3)
+        layout = _Layout.of(cfg, lin)
+        tips = q0[4 : 4 + layout.count * layout.elements].reshape(layout.count, layout.elements, 3)[:, -1]
+        radius = np.linalg.norm(tips - np.outer(tips @ layout.axis, layout.axis), axis=1)
+        amplitude = float(np.mean(radius) - cfg.hub.radius - cfg.main_tether.length)
     if not (isinstance(amplitude, (int, float)) and math.isfinite(amplitude)):
-        raise ConfigError(f"excite: amplitude {amplitude!r} must be a finite number of metres")
+        raise ConfigError(f"excite: amplitude {amplitude!r} must be a finite number of metres or 'unstretched'")
     vec = _mode_vectors(cfg, lin)[1][:, index]
     shape = _positions(lin, vec[:, None])[0]
     vec = vec / shape.ravel()[np.argmax(np.abs(shape))]
@@ -481,7 +500,7 @@ def _displaced(model: Model, offset: jax.Array):
     return state.q, state.qd
 
 
-def excited_state(cfg: Config, mode: int, amplitude: float):
+def excited_state(cfg: Config, mode: int | str, amplitude: float | str):
     """The equilibrium displaced along mode ``mode`` of :func:`modes` (its real part, at rest in the
     co-rotating frame), its largest node displacement ``amplitude`` m: a start for ``es.simulate(cfg, y0=...)``."""
     from .._model.dynamics import State
@@ -498,7 +517,7 @@ def floquet(
     period: float | None = None,
     periods: int = 1,
     max_frequency: float | None = None,
-    excite: tuple[int, float] | None = None,
+    excite: tuple[int | str, float | str] | None = None,
     threshold: float = 1e-6,
 ) -> xr.Dataset:
     """Floquet multipliers of the linearised motion from the configured start over one period.
@@ -520,8 +539,12 @@ def floquet(
         periods: how many periods the monodromy spans.
         excite: ``(mode, amplitude)``: start instead from the equilibrium
             displaced along that mode of :func:`modes` (its real part, at
-            rest), its largest node displacement ``amplitude`` m; the
-            default period is then that mode's. The Floquet analysis of the
+            rest), its largest node displacement ``amplitude`` m (or
+            ``"unstretched"``: the remote units' stretch beyond the
+            tethers' nominal length, the swing the paper's start gives the
+            bounce); ``mode`` an index or a label (its lowest in-phase
+            mode, e.g. ``"remote-unit bounce"``). The default period is
+            then that mode's. The Floquet analysis of the
             sail ringing in one mode (with ``initial.state = "equilibrium"``).
         max_frequency: rad/s; perturb only the span of the modes of
             :func:`modes` up to this frequency (a Galerkin projection, much
@@ -554,13 +577,17 @@ def floquet(
             raise ConfigError("excite: a mode is excited about the equilibrium; set initial.state = 'equilibrium'")
         ds = _modes_dataset(cfg, lin)
         offset, index = _excitation(cfg, lin, ds, *excite)
+        excite_index, excite_amplitude = index, float(np.max(np.abs(_positions(lin, offset[:, None]))))
         if period is None:
             period = float(ds.period[index])
             if not math.isfinite(period):
                 raise ConfigError(f"excite: mode {index} does not oscillate (period inf); give period=")
     if period is None:
         if cfg.initial.state == "equilibrium":
-            period = float(2 * np.pi / np.linalg.norm(lin["omega"]))
+            rate = float(np.linalg.norm(lin["omega"]))
+            if rate == 0.0:
+                raise ConfigError("period: the sail does not spin (hub.spin_rate = 0 and no orbital rate); give period=")
+            period = 2 * np.pi / rate
         else:
             period = _bounce_period(_modes_dataset(cfg, lin))
     total = period * periods
@@ -571,7 +598,7 @@ def floquet(
     else:
         pick = np.abs(lam.imag) <= max_frequency
         sub = _subspace(right[:, pick])
-    fmodel = _floquet_model(model, period, periods, steps, steps + 2)
+    fmodel = _floquet_model(model, period, periods, steps, 2 ** int(np.ceil(np.log2(steps + 2))))
     out = jax.device_get(_monodromy(fmodel, jnp.asarray(sub), jnp.asarray(offset)))
     mu, vecs = scipy.linalg.eig(out["monodromy"])
     vecs = sub @ vecs
@@ -598,7 +625,9 @@ def floquet(
     attrs = {"period": float(period), "periods": int(periods), "step": float(h), "steps": int(steps),
              "max_growth_rate": max_growth, "stable": int(max_growth <= threshold), "threshold": float(threshold),
              "end_offset": float(out["end_offset"]), "resolved_frequency": float(resolved),
-             "directions": int(sub.shape[1]), "start": cfg.initial.state, "config": cfg.to_toml()}
+             "directions": int(sub.shape[1]), "start": cfg.initial.state if excite is None else
+             f"equilibrium displaced along mode {excite_index} by {excite_amplitude:.6g} m",
+             "config": cfg.to_toml()}
     if attrs["end_offset"] > RETURN:
         warnings.warn(f"the motion from the start does not return after {total:.6g} s (it ends "
                       f"{attrs['end_offset']:.2g} of the state away): the multipliers are growth over that time, "
@@ -619,11 +648,12 @@ def _mac(a, b, mass):
     return cross / np.outer(na, nb)
 
 
-def _varied(cfg: Config, key: str, values) -> list[Config]:
+def _varied(cfg: Config, key: str, values, least: int = 2) -> list[Config]:
+    """One config per value of a non-structural ``key`` (ConfigError for a structural key or too few values)."""
     config_mod.varied_key(key, shared_step=False)
     values = list(values)
-    if len(values) < 2:
-        raise ConfigError(f"values: give at least two values of {key}")
+    if len(values) < least:
+        raise ConfigError(f"values: give at least {least} value{'s' if least > 1 else ''} of {key}")
     return [cfg.replace(**{key: v}) for v in values]
 
 
@@ -632,7 +662,7 @@ def campbell(cfg: Config | None, key: str, values: Sequence[float], *, max_frequ
     """The modes' frequencies against one config key, each mode followed by its shape.
 
     One :func:`modes` per value (one compile: ``key`` must not be
-    structural). Modes are matched from one value to the next by their
+    structural); the rigid motions of the whole sail are left out. Modes are matched from one value to the next by their
     mass-weighted modal assurance (an assignment over all pairs), so a
     branch keeps its identity through a crossing. Flagged: ``crossing``
     (two branches swap order between two values) and ``resonance`` (a
@@ -662,12 +692,16 @@ def campbell(cfg: Config | None, key: str, values: Sequence[float], *, max_frequ
         lin = jax.device_get(_linearised(_model_of(c), phases))
         lam, _, right = _eig(lin["jacobian"])
         keep = _kept(lam)
-        lam, shapes = lam[keep], _positions(lin, right[:, keep])
+        layout = _Layout.of(c, lin)
+        lam = lam[keep]
+        shapes = _positions(lin, _adapted(lin, layout, lam, right[:, keep]))
         if prev is None:
-            sel = np.arange(len(lam)) if max_frequency is None else np.flatnonzero(np.abs(lam.imag) <= max_frequency)
-            order = sel
             ds0 = _modes_dataset(c, lin)
-            labels, harmonics = ds0.label.values[sel], ds0.harmonic.values[sel]
+            keep_mode = ~ds0.label.str.startswith("rigid").values
+            if max_frequency is not None:
+                keep_mode &= ds0.frequency.values <= max_frequency
+            order = np.flatnonzero(keep_mode)
+            labels, harmonics = ds0.label.values[order], ds0.harmonic.values[order]
         else:
             cost = -_mac(prev, shapes, np.asarray(lin["mass"]))
             _, order = scipy.optimize.linear_sum_assignment(cost)
@@ -764,38 +798,46 @@ def mode_sensitivity(cfg: Config | None, wrt: Sequence[str] | str) -> xr.Dataset
 
 
 def stability_map(cfg: Config | None, grid: Mapping[str, Sequence[float]], **floquet_options) -> xr.Dataset:
-    """:func:`floquet`'s largest growth rate over a grid of two config keys.
+    """:func:`floquet`'s growth rates over a grid of two config keys.
 
     ``grid``: ``{key_a: values_a, key_b: values_b}``; every point is one
     :func:`floquet` call with ``floquet_options`` (the compiled programs are
     shared: neither key may be structural). ``excite`` names a mode index
-    or label (``("remote-unit bounce", 4.0)``: each point's collective bounce), excited at every point
-    with the same amplitude.
+    or label (``("remote-unit bounce", "unstretched")``: each point's
+    collective bounce at its own stretch).
 
     Returns:
-        A Dataset over the two keys: ``max_growth_rate`` (1/s),
-        ``e_folding`` (s, inf where nothing grows), ``stable`` (growth at
-        most ``threshold``) and ``label`` of the fastest-growing multiplier.
+        A Dataset over the two keys: ``max_growth_rate`` (1/s), ``e_folding``
+        (s, inf where nothing grows), ``stable`` (growth at most
+        ``threshold``), ``fastest``: the label of the fastest-growing multiplier, and
+        ``growth_rate`` (key_a, key_b, label): the fastest growth among the
+        multipliers of each label (-inf where a point has none).
     """
     cfg = config_mod.default_config() if cfg is None else cfg
     if len(grid) != 2:
         raise ConfigError(f"grid: give exactly two keys, got {len(grid)}")
     (ka, va), (kb, vb) = grid.items()
-    rows_a = _varied(cfg, ka, va)
-    growth = np.zeros((len(va), len(vb)))
+    names = ("rigid translation", "rigid rotation", *GROUPS)
+    rows_a = _varied(cfg, ka, va, least=1)
+    by_label = np.full((len(va), len(vb), len(names)), -np.inf)
     labels = np.empty((len(va), len(vb)), dtype=object)
     for i, ca in enumerate(rows_a):
-        for j, c in enumerate(_varied(ca, kb, vb)):
+        for j, c in enumerate(_varied(ca, kb, vb, least=1)):
             out = floquet(c, **floquet_options)
-            growth[i, j] = out.attrs["max_growth_rate"]
+            for k, name in enumerate(names):
+                pick = out.growth_rate.values[out.label.values == name]
+                if pick.size:
+                    by_label[i, j, k] = pick.max()
             labels[i, j] = str(out.label.values[0])
+    growth = by_label.max(axis=2)
     threshold = floquet_options.get("threshold", 1e-6)
     with np.errstate(divide="ignore"):
         efold = np.where(growth > 0, 1.0 / np.where(growth > 0, growth, 1.0), np.inf)
     dims = (ka, kb)
     return xr.Dataset(
         {"max_growth_rate": (dims, growth, {"units": "1/s"}), "e_folding": (dims, efold, {"units": "s"}),
-         "stable": (dims, growth <= threshold), "label": (dims, labels)},
-        coords={ka: np.asarray(va, float), kb: np.asarray(vb, float)},
+         "stable": (dims, growth <= threshold), "fastest": (dims, labels, {"long_name": "label of the fastest growth"}),
+         "growth_rate": ((ka, kb, "label"), by_label, {"units": "1/s", "long_name": "fastest growth per label"})},
+        coords={ka: np.asarray(va, float), kb: np.asarray(vb, float), "label": list(names)},
         attrs={"threshold": float(threshold), "config": cfg.to_toml()},
     )

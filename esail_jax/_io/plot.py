@@ -20,6 +20,7 @@ Main entry points::
     paths = ep.figure_set("run.nc", "figures/")          # one PNG per figure + overview.png
     fig = ep.figure("thrust", [ds0, ds30], labels=["0 deg", "30 deg"])
     fig = ep.overview(sweep_ds)
+    fig = ep.spectrum(es.modes(cfg))                      # the linear modes (esail_jax._io.modes_plot)
 
 :data:`FIGURES` lists the figures (name -> title, panels); :data:`PANELS`
 the panels they are made of (each can be drawn into any grid cell with
@@ -42,6 +43,7 @@ import xarray as xr
 from matplotlib.figure import Figure
 
 from .files import write_atomically
+from .modes_plot import campbell_diagram, mode_shape, spectrum, stability_figure
 from .variables import UNITS
 
 __all__ = [
@@ -49,6 +51,10 @@ __all__ = [
     "PANELS",
     "RunFileError",
     "available_figures",
+    "campbell_diagram",
+    "mode_shape",
+    "spectrum",
+    "stability_figure",
     "draw",
     "figure",
     "figure_set",

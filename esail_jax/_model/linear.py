@@ -27,9 +27,10 @@ from .initial import initial_omega
 
 
 def rotation(omega, t):
-    """Rotation matrix (3, 3) of angle ``|omega| t`` about ``omega`` (rad/s), t in s (Rodrigues)."""
+    """Rotation matrix (3, 3) of angle ``|omega| t`` about ``omega`` (rad/s), t in s (Rodrigues); the
+    identity for ``omega = 0``."""
     rate = jnp.sqrt(omega @ omega)
-    axis = omega / rate
+    axis = omega / jnp.where(rate > 0, rate, 1.0)
     k = jnp.cross(jnp.eye(3), axis)  # k @ x = axis x x
     angle = rate * t
     return jnp.eye(3) + jnp.sin(angle) * k + (1.0 - jnp.cos(angle)) * (k @ k)
