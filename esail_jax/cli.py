@@ -345,8 +345,7 @@ def _cmd_modes(args: argparse.Namespace) -> int:
             row = fl.isel(multiplier=k)
             print(f"  |mu| = {float(row.magnitude):.6g}, growth {float(row.growth_rate):.4g} 1/s, "
                   f"e-folding {float(row.e_folding):.4g} s: {str(row.label.values)}")
-        ds = ds.assign({f"floquet_{name}": fl[name].rename(multiplier="multiplier") for name in
-                        ("magnitude", "growth_rate", "label")})
+        ds = ds.assign({f"floquet_{name}": fl[name] for name in ("magnitude", "growth_rate", "label")})
     write_dataset(ds, out)
     print(f"wrote {out}")
     return EXIT_OK

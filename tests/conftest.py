@@ -1,7 +1,9 @@
 """Shared pytest setup: the model is float64 everywhere (docs/model.md), the suite's
 compiled executables are cached in a directory of its own, shared by its workers, and
-compiled functions are dropped between test modules once the process holds too much memory."""
+compiled functions are dropped before a test once the process holds too much memory or too
+many memory mappings."""
 
+import gc
 import os
 import tempfile
 
@@ -17,12 +19,18 @@ user's own cache. Set before esail_jax is imported, which reads it."""
 os.environ["ESAIL_JAX_CACHE"] = CACHE
 
 RESIDENT_LIMIT = 6 * 2**30
-"""Bytes of resident memory above which the compiled functions of earlier modules are dropped.
+"""Bytes of resident memory above which the compiled functions held so far are dropped."""
 
-Each pytest worker compiles a few hundred solves; XLA:CPU can abort while compiling in a
-worker that holds many of them (not for lack of the machine's memory), and dropping them
-between modules avoids it. Modules on one worker that share a structure (tests/sails.py)
-still share its compile while the process stays below the limit."""
+MAP_LIMIT = 32_000
+"""Memory mappings of this process above which the compiled functions held so far are dropped.
+
+Each program XLA:CPU compiles maps its code in ~2 000-3 000 regions (measured: a Floquet
+solve of the 12 x 2 sail adds 3 000), and Linux refuses a process more than
+``vm.max_map_count`` (65 530 by default): a pytest worker that has compiled some twenty
+programs then aborts inside XLA (seen while it serialized an executable for the cache), for
+lack of mappings, not of memory. Dropping them (``jax.clear_caches``) unmaps them; tests
+that share a structure (tests/sails.py) still share its compile while the process stays
+below both limits."""
 
 
 def _resident_bytes():
@@ -34,8 +42,18 @@ def _resident_bytes():
         return 0
 
 
-@pytest.fixture(autouse=True, scope="module")
+def _mappings():
+    """How many memory mappings this process holds, or 0 where /proc is not there."""
+    try:
+        with open("/proc/self/maps") as fh:
+            return sum(1 for _ in fh)
+    except OSError:
+        return 0
+
+
+@pytest.fixture(autouse=True)
 def _bounded_memory():
-    if _resident_bytes() > RESIDENT_LIMIT:
+    if _resident_bytes() > RESIDENT_LIMIT or _mappings() > MAP_LIMIT:
         jax.clear_caches()
+        gc.collect()
     yield
