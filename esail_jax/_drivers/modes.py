@@ -80,7 +80,8 @@ def _averaged_jacobian(system, x0, omega, phases):
     """The reduced Jacobian (2r, 2r) averaged over ``phases`` equally spaced times of the spin period."""
     period = _spin_period(omega)
     times = jnp.where(jnp.isfinite(period), period, 0.0) * jnp.arange(phases) / phases  # a sail at rest: t = 0
-    mats, leaks = jax.lax.map(lambda t: linear.reduced_jacobian(t, x0, system, omega), times)
+    basis = linear.tangent_basis(x0)
+    mats, leaks = jax.lax.map(lambda t: linear.reduced_jacobian(t, x0, basis, system, omega), times)
     return jnp.mean(mats, axis=0), jnp.max(leaks)
 
 
@@ -345,14 +346,19 @@ def modes(cfg: Config | None = None) -> xr.Dataset:
     model = _model_of(cfg)
     lin = jax.device_get(_linearised(model, _phases(cfg)))
     ds = _modes_dataset(cfg, lin)
+    _warn_if_moving(cfg, ds)
+    return ds
+
+
+def _warn_if_moving(cfg, ds):
+    """A ModesWarning when the equilibrium of ``ds`` is not at rest in the co-rotating frame."""
     if ds.attrs["equilibrium_residual"] > RESIDUAL:
         warnings.warn(
             f"the equilibrium is not at rest in the co-rotating frame (its force residual is "
             f"{ds.attrs['equilibrium_residual']:.2g} of the largest centripetal force{': the thrust' if cfg.environment.thrust else ''}); "
             "these are the modes of the linearisation"
             + (" averaged over the spin, its periodic part is floquet's" if cfg.environment.thrust else ""),
-            ModesWarning, stacklevel=2)
-    return ds
+            ModesWarning, stacklevel=3)
 
 
 def _eig(jacobian):
@@ -360,16 +366,18 @@ def _eig(jacobian):
     return lam, left, right
 
 
-def _mode_vectors(cfg, lin):
-    """The kept eigenvalues (k,), their symmetry-adapted reduced eigenvectors (2r, k) and the layout."""
-    lam, _, right = _eig(lin["jacobian"])
+def _mode_vectors(cfg, lin, eig=None):
+    """The kept eigenvalues (k,), their symmetry-adapted reduced eigenvectors (2r, k) and the layout;
+    ``eig``: the Jacobian's :func:`_eig`, if already taken."""
+    lam, _, right = _eig(lin["jacobian"]) if eig is None else eig
     keep = _kept(lam)
     layout = _Layout.of(cfg, lin)
     return lam[keep], _adapted(lin, layout, lam[keep], right[:, keep]), layout
 
 
-def _modes_dataset(cfg, lin):
-    lam, vecs, layout = _mode_vectors(cfg, lin)
+def _modes_dataset(cfg, lin, vectors=None):
+    """The :func:`modes` Dataset of a linearisation; ``vectors``: its :func:`_mode_vectors`, if already taken."""
+    lam, vecs, layout = _mode_vectors(cfg, lin) if vectors is None else vectors
     shapes = _positions(lin, vecs)
     labels, shares, rigid, harmonic = _describe(layout, shapes)
     m, ne = layout.count, layout.elements
@@ -422,21 +430,20 @@ def _monodromy(model: Model, sub: jax.Array, offset: jax.Array) -> dict:
     y0 = initial.start(system, model.options.initial_state)
     omega = linear.frame_rate(system)
     x0 = linear.chart(linear.flat(linear.to_rotating(0.0, y0, omega)))(offset)
-    y0 = linear.to_inertial(0.0, linear.unflat(x0), omega)
     to_state = linear.chart(x0)
     t1 = model.controls.duration
 
     def flow(y):
         start = linear.to_inertial(0.0, linear.unflat(to_state(sub @ y)), omega)
-        return linear.flat(linear.to_rotating(t1, solve(model, start).final, omega))
+        end = linear.flat(linear.to_rotating(t1, solve(model, start).final, omega))
+        return end, end
 
-    jac = jax.jacfwd(flow)(jnp.zeros(sub.shape[1]))
+    jac, end = jax.jacfwd(flow, has_aux=True)(jnp.zeros(sub.shape[1]))  # the reference solve once
     basis = linear.tangent_basis(x0)
     reduced = linear.left_inverse(basis) @ jac
     return {"monodromy": jnp.linalg.pinv(sub) @ reduced, "basis": basis, "x0": x0, "mass": system.mass,
             "omega": omega, "inertia": system.inertia_b, "hub_mass": model.params.hub_mass,
-            "end_offset": jnp.linalg.norm(linear.flat(linear.to_rotating(t1, solve(model, y0).final, omega)) - x0)
-            / jnp.linalg.norm(x0)}
+            "end_offset": jnp.linalg.norm(end - x0) / jnp.linalg.norm(x0)}
 
 
 def _floquet_model(model: Model, period: float, periods: int, steps: int, max_steps: int) -> Model:
@@ -461,7 +468,7 @@ def _bounce_period(ds: xr.Dataset) -> float:
     return float(pick.period[0])
 
 
-def _excitation(cfg, lin, ds, index, amplitude):
+def _excitation(cfg, lin, vectors, ds, index, amplitude):
     """Chart coordinates (2r,) of the equilibrium displaced along mode ``index`` (real part, at rest), its
     largest node displacement ``amplitude`` m, or ``"unstretched"``: the remote units' stretch from the
     tethers' nominal length (the swing the paper's start gives the bounce). ``index`` may be a label (:data:`GROUPS`): the lowest
@@ -477,15 +484,13 @@ def _excitation(cfg, lin, ds, index, amplitude):
     if not (isinstance(index, (int, np.integer)) and 0 <= index < ds.sizes["mode"]):
         raise ConfigError(f"excite: mode {index!r} must be an index of modes() (0 .. {ds.sizes['mode'] - 1})")
     if amplitude == "unstretched":
-        n = lin["mass"].shape[0]
-        q0 = np.asarray(lin["x0"][: 3 * n]).reshape(n, 3)
-        layout = _Layout.of(cfg, lin)
-        tips = q0[4 : 4 + layout.count * layout.elements].reshape(layout.count, layout.elements, 3)[:, -1]
+        layout = vectors[2]
+        tips = layout.q0[4 : 4 + layout.count * layout.elements].reshape(layout.count, layout.elements, 3)[:, -1]
         radius = np.linalg.norm(tips - np.outer(tips @ layout.axis, layout.axis), axis=1)
         amplitude = float(np.mean(radius) - cfg.hub.radius - cfg.main_tether.length)
     if not (isinstance(amplitude, (int, float)) and math.isfinite(amplitude)):
         raise ConfigError(f"excite: amplitude {amplitude!r} must be a finite number of metres or 'unstretched'")
-    vec = _mode_vectors(cfg, lin)[1][:, index]
+    vec = vectors[1][:, index]
     shape = _positions(lin, vec[:, None])[0]
     vec = vec / shape.ravel()[np.argmax(np.abs(shape))]
     half = len(vec) // 2
@@ -507,7 +512,9 @@ def excited_state(cfg: Config, mode: int | str, amplitude: float | str):
 
     model = _model_of(cfg)
     lin = jax.device_get(_linearised(model, _phases(cfg)))
-    q, qd = _displaced(model, jnp.asarray(_excitation(cfg, lin, _modes_dataset(cfg, lin), mode, amplitude)[0]))
+    vectors = _mode_vectors(cfg, lin)
+    ds = _modes_dataset(cfg, lin, vectors)
+    q, qd = _displaced(model, jnp.asarray(_excitation(cfg, lin, vectors, ds, mode, amplitude)[0]))
     return State(q, qd)
 
 
@@ -569,14 +576,15 @@ def floquet(
         raise ConfigError(f"max_frequency = {max_frequency!r}: must be > 0 rad/s")
     model = _model_of(cfg)
     lin = jax.device_get(_linearised(model, _phases(cfg)))
-    lam, _, right = _eig(lin["jacobian"])
+    vectors = _mode_vectors(cfg, lin)
+    lam, right = vectors[0], vectors[1]
     fastest = float(np.max(np.abs(lam)))
-    offset = np.zeros(len(lam))
+    offset = np.zeros(right.shape[0])
     if excite is not None:
         if cfg.initial.state != "equilibrium":
             raise ConfigError("excite: a mode is excited about the equilibrium; set initial.state = 'equilibrium'")
-        ds = _modes_dataset(cfg, lin)
-        offset, index = _excitation(cfg, lin, ds, *excite)
+        ds = _modes_dataset(cfg, lin, vectors)
+        offset, index = _excitation(cfg, lin, vectors, ds, *excite)
         excite_index, excite_amplitude = index, float(np.max(np.abs(_positions(lin, offset[:, None]))))
         if period is None:
             period = float(ds.period[index])
@@ -589,12 +597,12 @@ def floquet(
                 raise ConfigError("period: the sail does not spin (hub.spin_rate = 0 and no orbital rate); give period=")
             period = 2 * np.pi / rate
         else:
-            period = _bounce_period(_modes_dataset(cfg, lin))
+            period = _bounce_period(_modes_dataset(cfg, lin, vectors))
     total = period * periods
     steps = max(int(np.ceil(total * fastest / STEP_SCALE)), 1)
     h = total / steps
     if max_frequency is None:
-        sub = np.eye(len(lam))
+        sub = np.eye(right.shape[0])
     else:
         pick = np.abs(lam.imag) <= max_frequency
         sub = _subspace(right[:, pick])
@@ -690,13 +698,10 @@ def campbell(cfg: Config | None, key: str, values: Sequence[float], *, max_frequ
     freqs, growths, labels, harmonics, prev = [], [], None, None, None
     for c in cfgs:
         lin = jax.device_get(_linearised(_model_of(c), phases))
-        lam, _, right = _eig(lin["jacobian"])
-        keep = _kept(lam)
-        layout = _Layout.of(c, lin)
-        lam = lam[keep]
-        shapes = _positions(lin, _adapted(lin, layout, lam, right[:, keep]))
+        vectors = _mode_vectors(c, lin)
+        lam, shapes = vectors[0], _positions(lin, vectors[1])
         if prev is None:
-            ds0 = _modes_dataset(c, lin)
+            ds0 = _modes_dataset(c, lin, vectors)
             keep_mode = ~ds0.label.str.startswith("rigid").values
             if max_frequency is not None:
                 keep_mode &= ds0.frequency.values <= max_frequency
@@ -746,14 +751,14 @@ def campbell(cfg: Config | None, key: str, values: Sequence[float], *, max_frequ
 
 @eqx.filter_jit
 def _jacobian_derivative(f, values, phases):
-    """The reduced Jacobian at ``values`` and its derivative with respect to each of them (dict of (2r, 2r))."""
+    """The reduced Jacobian's derivative with respect to each of ``values`` (dict of (2r, 2r))."""
 
     def jacobian(v):
         system = assemble(f.structure, f.params_for(v))
         x0, omega = _equilibrium_point(system)
         return _averaged_jacobian(system, x0, omega, phases)[0]
 
-    return jacobian(values), jax.jacfwd(jacobian)(values)
+    return jax.jacfwd(jacobian)(values)
 
 
 def _cluster_derivative(lam, left, right, d_jac, i, rel=1e-7):
@@ -778,15 +783,17 @@ def mode_sensitivity(cfg: Config | None, wrt: Sequence[str] | str) -> xr.Dataset
         (mode, key): rad/s and 1/s per unit of each key (its config unit).
     """
     cfg = config_mod.default_config() if cfg is None else cfg
-    _model_of(cfg)
+    model = _model_of(cfg)
     f = observables_fn(cfg, wrt=wrt)
     names = f.names
-    jac, d_jac = jax.device_get(_jacobian_derivative(f, f.values0, _phases(cfg)))
-    lam, left, right = _eig(jac)
+    d_jac = jax.device_get(_jacobian_derivative(f, f.values0, _phases(cfg)))
+    lin = jax.device_get(_linearised(model, _phases(cfg)))
+    lam, left, right = _eig(lin["jacobian"])  # one eigendecomposition for the modes and their derivatives
     keep = _kept(lam)
     dlam = np.array([[_cluster_derivative(lam, left, right, np.asarray(d_jac[k]), i) for k in names] for i in keep])
     sign = np.where(lam[keep].imag >= 0, 1.0, -1.0)[:, None]
-    ds = modes(cfg)
+    ds = _modes_dataset(cfg, lin, _mode_vectors(cfg, lin, (lam, left, right)))
+    _warn_if_moving(cfg, ds)
     return ds.assign_coords(key=list(names)).assign(
         d_frequency=(("mode", "key"), sign * dlam.imag, {"units": "rad/s per key unit"}),
         d_growth_rate=(("mode", "key"), dlam.real, {"units": "1/s per key unit"}),
@@ -830,7 +837,7 @@ def stability_map(cfg: Config | None, grid: Mapping[str, Sequence[float]], **flo
                     by_label[i, j, k] = pick.max()
             labels[i, j] = str(out.label.values[0])
     growth = by_label.max(axis=2)
-    threshold = floquet_options.get("threshold", 1e-6)
+    threshold = out.attrs["threshold"]
     with np.errstate(divide="ignore"):
         efold = np.where(growth > 0, 1.0 / np.where(growth > 0, growth, 1.0), np.inf)
     dims = (ka, kb)

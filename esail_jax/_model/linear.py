@@ -136,15 +136,14 @@ def frame_rate(system):
     return initial_omega(system)
 
 
-def reduced_jacobian(t, x0, system, omega):
+def reduced_jacobian(t, x0, basis, system, omega):
     """The rotating-frame field's Jacobian at ``x0`` (6n,) and time ``t`` (s), on the manifold: (2r, 2r).
 
-    ``B^+ (df/dx) B`` with ``B`` the :func:`tangent_basis`, exact where the
+    ``B^+ (df/dx) B`` with ``B = basis`` the :func:`tangent_basis` at ``x0``, exact where the
     field maps the tangent space into itself (at a state at rest in the
     frame); also returns the relative size of the part it leaves out,
     ``|(I - B B^+) (df/dx) B| / |(df/dx) B|``.
     """
-    basis = tangent_basis(x0)
     applied = jax.vmap(lambda v: jax.jvp(lambda x: rotating_field(t, x, system, omega), (x0,), (v,))[1],
                        in_axes=1, out_axes=1)(basis)
     reduced = left_inverse(basis) @ applied
