@@ -13,7 +13,7 @@ import sys
 import warnings
 from pathlib import Path
 
-from esail_jax.config import Config, ConfigError, load_config, solver_choice
+from esail_jax.config import Config, ConfigError, describe_faults, load_config, solver_choice
 
 DEFAULT_OUTPUT = "esail_run.nc"
 
@@ -87,6 +87,8 @@ def _cmd_check(args: argparse.Namespace) -> int:
     _report_warnings(cfg)
     choice = solver_choice(cfg)
     sys.stdout.write(f"# integrated with {choice.method} at rtol {choice.rtol:g}, atol {choice.atol:g}, {choice.reason}\n")
+    for line in describe_faults(cfg):
+        sys.stdout.write(f"# {line}\n")
     sys.stdout.write(cfg.to_toml())
     return EXIT_OK
 

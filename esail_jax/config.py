@@ -18,6 +18,7 @@ from ._config.container import Config, Section, default_config, load_config, loa
 from ._config.params import (
     CONFIGURATION_OFFSET,
     DIFFERENTIABLE_KEYS,
+    FAULT_FIELDS,
     HUB_CONTROL_TOLERANCE,
     PARAM_KEYS,
     RINGING_TOLERANCE,
@@ -28,21 +29,23 @@ from ._config.params import (
     SolverChoice,
     aux_chord,
     aux_length,
+    describe_faults,
     differentiable_keys,
     param_values,
     solver_choice,
     spin_plane_offset,
     varied_key,
 )
-from ._config.rules import FIXED_STEP_ONLY, RULES, WARNINGS, Rule, ringing
-from ._config.schema import METHODS, SCHEMA, SECTION_DOCS, SOLVER_CLASSES, ConfigError, Key, iter_keys
-from ._config.values import parse_override, parse_vary, split_dotted, suggest
+from ._config.rules import FIXED_STEP_ONLY, RULES, WARNINGS, Rule, cut_place, ringing
+from ._config.schema import (FAULT_KEYS, FAULT_KINDS, METHODS, SCHEMA, SECTION_DOCS, SOLVER_CLASSES, ConfigError, Key,
+                             iter_keys)
+from ._config.values import key_of, parse_override, parse_vary, split_dotted, suggest
 
 __all__ = [
-    "CONFIGURATION_OFFSET", "DIFFERENTIABLE_KEYS", "FIXED_STEP_ONLY", "METHODS", "PARAM_KEYS",
+    "CONFIGURATION_OFFSET", "DIFFERENTIABLE_KEYS", "FAULT_FIELDS", "FAULT_KEYS", "FAULT_KINDS", "FIXED_STEP_ONLY", "METHODS", "PARAM_KEYS",
     "HUB_CONTROL_TOLERANCE", "RINGING_TOLERANCE", "RULES", "SCHEMA", "SECTION_DOCS", "SHARED_STEP_KEYS", "SOLVER_CLASSES",
     "STRUCTURAL_KEYS", "TOLERANCE", "WARNINGS", "Config", "ConfigError", "Derivation", "Key", "Rule",
-    "Section", "SolverChoice", "aux_chord", "aux_length", "default_config", "differentiable_keys",
-    "iter_keys", "load_config", "load_config_text", "param_values", "parse_override", "parse_vary", "ringing",
+    "Section", "SolverChoice", "aux_chord", "aux_length", "cut_place", "default_config", "describe_faults", "differentiable_keys",
+    "iter_keys", "key_of", "load_config", "load_config_text", "param_values", "parse_override", "parse_vary", "ringing",
     "solver_choice", "spin_plane_offset", "split_dotted", "suggest", "varied_key",
 ]

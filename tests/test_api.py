@@ -114,8 +114,8 @@ def test_every_params_field_is_set_by_one_key_or_derived():
     from esail_jax._model.solar_wind import TABLE_FIELDS
 
     fields = [f.name for f in Params.__dataclass_fields__.values() if f.name not in TABLE_FIELDS]
-    mapped = [field for field, _ in C.PARAM_KEYS.values()]
-    assert sorted(mapped) == sorted(fields)  # each field exactly once
+    mapped = [field for field, _ in C.PARAM_KEYS.values()] + list(C.FAULT_FIELDS)
+    assert sorted(mapped) == sorted(fields)  # each field exactly once (the faults' from their tables)
     assert set(C.DIFFERENTIABLE_KEYS) <= set(C.PARAM_KEYS)
     assert not set(C.STRUCTURAL_KEYS) & set(C.PARAM_KEYS)
 

@@ -31,7 +31,7 @@ def _rows(text):
 
 def test_every_schema_key_is_documented_with_default_units_and_range():
     rows = _rows(docs.config_reference())
-    keys = list(C.iter_keys())
+    keys = list(C.iter_keys()) + [(f"fault.<i>.{name}", key) for name, key in C.FAULT_KEYS.items()]
     assert len(rows) == len(keys)
     for dotted, key in keys:
         _, default, units, allowed, meaning = rows[dotted]

@@ -10,9 +10,9 @@ from typing import Any
 
 import tomli_w
 
-from .rules import resolve, warnings_of
+from .rules import fault_keys_given, resolve, warnings_of
 from .schema import DOTTED_KEYS, SCHEMA, ConfigError
-from .values import parse_override, short, split_dotted, unknown_key, unknown_section
+from .values import fault_name, parse_override, short, split_dotted, unknown_key, unknown_section
 
 
 
@@ -31,6 +31,8 @@ class Section(Mapping):
         try:
             return self._values[name]
         except KeyError:
+            if self._name.startswith("fault."):
+                raise AttributeError(f"unknown key '{self._name}.{name}'") from None
             raise AttributeError(str(unknown_key(self._name, name))) from None
 
     def __setattr__(self, name: str, value: Any) -> None:
@@ -63,17 +65,18 @@ class Config:
     """An immutable, validated E-sail configuration.
 
     ``Config(main_tether={"length": 100.0})``: each keyword is a section given
-    as a dict; unspecified keys take their defaults. Raises ConfigError.
+    as a dict; unspecified keys take their defaults. ``fault`` is a list of
+    dicts (TOML's ``[[fault]]``), and ``cfg.fault`` a tuple of sections.
+    Raises ConfigError.
     """
 
     __slots__ = ("_sections",)
 
-    def __init__(self, **sections: Mapping[str, Any]):
+    def __init__(self, **sections: Any):
         values = resolve(sections)
-        object.__setattr__(
-            self, "_sections",
-            MappingProxyType({name: Section(name, v) for name, v in values.items()}),
-        )
+        faults = tuple(Section(f"fault.{i}", f) for i, f in enumerate(values.pop("fault")))
+        made = {name: Section(name, v) for name, v in values.items()}
+        object.__setattr__(self, "_sections", MappingProxyType({**made, "fault": faults}))
 
     def __getattr__(self, name: str) -> Section:
         if name.startswith("_"):
@@ -93,20 +96,34 @@ class Config:
         return [*SCHEMA, *(m for m in type(self).__dict__ if not m.startswith("_"))]
 
     def __getitem__(self, dotted: str) -> Any:
-        """The value of a dotted key, e.g. ``cfg["main_tether.length"]``."""
+        """The value of a dotted key, e.g. ``cfg["main_tether.length"]`` or ``cfg["fault.0.time"]``."""
         try:
+            fault = fault_name(dotted)
+            if fault is not None:
+                return self._fault(*fault)
             section, name = split_dotted(dotted)
         except ConfigError as err:
             raise KeyError(str(err)) from None
         return self._sections[section][name]
 
+    def _fault(self, index: int, name: str) -> Any:
+        faults = self._sections["fault"]
+        if index >= len(faults):
+            raise ConfigError(f"fault.{index}.{name}: the configuration has {len(faults)} fault(s)")
+        return faults[index][name]
+
     def __contains__(self, dotted: object) -> bool:
-        return isinstance(dotted, str) and dotted in DOTTED_KEYS
+        if not isinstance(dotted, str):
+            return False
+        try:
+            fault = fault_name(dotted)
+        except ConfigError:
+            return False
+        return dotted in DOTTED_KEYS if fault is None else fault[0] < len(self._sections["fault"])
 
     def _items(self) -> tuple[tuple[str, Any], ...]:
-        return tuple(
-            (f"{s}.{k}", v) for s, sec in self._sections.items() for k, v in sec.items()
-        )
+        plain = tuple((f"{s}.{k}", v) for s, sec in self._sections.items() if s != "fault" for k, v in sec.items())
+        return plain + tuple((f"{sec._name}.{k}", v) for sec in self._sections["fault"] for k, v in sec.items())
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Config):
@@ -126,15 +143,19 @@ class Config:
 
     def _changed(self) -> dict[str, dict[str, Any]]:
         """The values that differ from the defaults, by section."""
-        changed: dict[str, dict[str, Any]] = {}
+        changed: dict[str, Any] = {}
         for dotted, value in self._items():
-            section, name = dotted.split(".")
-            if value != SCHEMA[section][name].default:
+            section, name = dotted.split(".")[0], dotted.split(".")[-1]
+            if section != "fault" and value != SCHEMA[section][name].default:
                 changed.setdefault(section, {})[name] = value
+        if self._sections["fault"]:
+            changed["fault"] = [fault_keys_given(sec) for sec in self._sections["fault"]]
         return changed
 
-    def _nested(self) -> dict[str, dict[str, Any]]:
-        return {s: dict(sec) for s, sec in self._sections.items()}
+    def _nested(self) -> dict[str, Any]:
+        nested: dict[str, Any] = {s: dict(sec) for s, sec in self._sections.items() if s != "fault"}
+        nested["fault"] = [fault_keys_given(sec) for sec in self._sections["fault"]]
+        return nested
 
     def replace(self, **changes: Any) -> Config:
         """A new validated Config with dotted keys and/or sections changed.
@@ -144,9 +165,21 @@ class Config:
         """
         nested = self._nested()
         for name, value in changes.items():
+            fault = fault_name(name)
+            if fault is not None:
+                self._fault(*fault)  # it exists
+                entry = nested["fault"][fault[0]]
+                entry[fault[1]] = value
+                for other in {"distance": ("element", "fraction"), "element": ("distance",),
+                              "fraction": ("distance",)}.get(fault[1], ()):
+                    entry.pop(other, None)  # a cut's place is given one way
+                continue
             if "." in name:
                 section, key = split_dotted(name)
                 nested[section][key] = value
+                continue
+            if name == "fault":
+                nested["fault"] = value
                 continue
             if name not in SCHEMA:
                 raise unknown_section(name)
@@ -167,11 +200,15 @@ class Config:
 
     def to_dict(self) -> dict[str, dict[str, Any]]:
         """Nested plain dict of all values; unset optional keys (None) omitted."""
-        out: dict[str, dict[str, Any]] = {}
+        out: dict[str, Any] = {}
         for section, sec in self._sections.items():
+            if section == "fault":
+                continue
             kept = {k: v for k, v in sec.items() if v is not None}
             if kept:
                 out[section] = kept
+        if self._sections["fault"]:
+            out["fault"] = [fault_keys_given(sec) for sec in self._sections["fault"]]
         return out
 
     def to_toml(self) -> str:

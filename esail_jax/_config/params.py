@@ -17,9 +17,9 @@ from types import MappingProxyType
 from typing import Any, NamedTuple
 
 from .container import Config
-from .rules import ringing
-from .schema import ConfigError, iter_keys
-from .values import split_dotted, suggest
+from .rules import cut_place, ringing
+from .schema import FAULT_SWEEPABLE, ConfigError, iter_keys
+from .values import fault_name, split_dotted, suggest
 
 TOLERANCE = 5e-8
 """``solver.rtol`` and ``solver.atol`` when unset, where the tethers' axial waves do not ring and the hub's
@@ -168,7 +168,51 @@ def param_values(cfg: Config) -> dict[str, float]:
     for dotted, (field, factor) in PARAM_KEYS.items():
         raw = cfg[dotted]
         values[field] = math.inf if raw is None else factor * float(raw)
+    values.update(fault_values(cfg))
     return Derivation.of(cfg).apply(values)
+
+
+def fault_values(cfg: Config) -> dict[str, tuple[float, ...]]:
+    """The Params fields of the faults, one entry per ``[[fault]]`` in order (SI).
+
+    ``fault_time`` s; ``fault_tether``; ``fault_element`` and ``fault_fraction``
+    where a cut severs its tether (:func:`~.rules.cut_place`; 0 and 1 for
+    the other kinds); ``fault_value`` a stuck thruster's force (N) or a lost
+    voltage (V); ``fault_given`` 1 where that value is given, 0 where a stuck
+    thruster keeps its control force at the fault's time.
+    """
+    mt, rows = cfg.main_tether, []
+    for f in cfg.fault:
+        element, fraction = cut_place(f, mt.length, mt.elements) if f.kind == "cut" else (0, 1.0)
+        value = {"stuck_thruster": f.force, "voltage_loss": f.voltage}.get(f.kind)
+        rows.append((f.time, f.tether, element, fraction, 0.0 if value is None else value,
+                     0.0 if value is None else 1.0))
+    return {name: tuple(float(r[i]) for r in rows) for i, name in enumerate(FAULT_FIELDS)}
+
+
+FAULT_FIELDS = ("fault_time", "fault_tether", "fault_element", "fault_fraction", "fault_value", "fault_given")
+"""The Params fields of the faults (:func:`fault_values`), each one entry per ``[[fault]]``."""
+
+
+def describe_faults(cfg: Config) -> list[str]:
+    """One sentence per ``[[fault]]``: what fails, where and when (for ``esail check`` and a run's attrs)."""
+    mt, out = cfg.main_tether, []
+    for i, f in enumerate(cfg.fault):
+        when = f"at t = {f.time:g} s"
+        if f.kind == "cut":
+            element, fraction = cut_place(f, mt.length, mt.elements)
+            where = "its outer node" if fraction == 1.0 else f"fraction {fraction:.6g} of it"
+            distance = (element + fraction) * mt.length / mt.elements
+            rest = ("stays joined to the aux ring" if cfg.aux_tether.enabled else "is free (no aux ring)")
+            text = (f"main tether {f.tether} cut {distance:g} m from its anchor (element {element}, {where}) {when}; "
+                    f"the outer part, with its remote unit, loses the voltage and {rest}")
+        elif f.kind == "stuck_thruster":
+            force = "its control force at that time" if f.force is None else f"{f.force:g} N"
+            text = f"remote unit {f.tether}'s thruster stuck at {force} {when}"
+        else:
+            text = f"main tether {f.tether}'s voltage set to {f.voltage:g} V {when}"
+        out.append(f"fault {i}: {text}")
+    return out
 
 
 def spin_plane_offset(cfg: Config) -> float:
@@ -228,9 +272,19 @@ def varied_key(key: str, *, shared_step: bool) -> str:
     """``key`` checked as one a sweep may vary: a known, non-structural key (and not a step-control key
     when the members share their steps). ConfigError otherwise, naming the key and why."""
     try:
-        split_dotted(key)
+        fault = fault_name(key)
+        if fault is None:
+            split_dotted(key)
     except ConfigError as err:
         raise ConfigError(f"sweep key: {err}") from None
+    if fault is not None:
+        if fault[1] not in FAULT_SWEEPABLE:
+            raise ConfigError(f"sweep key {key} is structural (a fault's kind selects compiled code): run one "
+                              "sweep per kind")
+        if shared_step:
+            raise ConfigError(f"sweep key {key}: a fault splits each member's run at its own time, which the "
+                              "members of a mode='shared' block cannot share; vary it with mode='independent'")
+        return key
     if key in STRUCTURAL_KEYS:
         raise ConfigError(
             f"sweep key {key} is structural (it changes array shapes, the compiled code or the saved "

@@ -14,8 +14,8 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from .schema import SCHEMA, ConfigError
-from .values import coerce, short, unknown_key, unknown_section
+from .schema import FAULT_KEYS, SCHEMA, ConfigError
+from .values import coerce, short, suggest, unknown_key, unknown_section
 
 
 @dataclass(frozen=True)
@@ -193,6 +193,65 @@ def _fixed_steps(v):
     return None
 
 
+@_rule("fault", "main_tether.count", "main_tether.elements", "main_tether.length", "main_tether.mass_matrix",
+       "output.duration", "deployment.enabled", "solver.method", "control.mode",
+       doc="Each fault happens before output.duration, on a tether and element that exist (a distance within "
+           "main_tether.length); one cut per tether and one fault of a kind per tether or remote unit; no faults "
+           "with deployment; a cut needs an explicit method (not ros34pw2/ros34pw3) and, inside an element, the "
+           "consistent mass matrix; a stuck thruster without a force needs control.mode = 'hub+remote'.")
+def _faults(v):
+    mt, seen = v["main_tether"], {}
+    for i, f in enumerate(v["fault"]):
+        name, kind = f"fault.{i}", f["kind"]
+        if v["deployment"]["enabled"]:
+            return f"{name} (kind = {kind!r}) with deployment.enabled = true: faults during a deployment are not supported"
+        if f["time"] >= v["output"]["duration"]:
+            return (f"{name}.time = {f['time']!r} with output.duration = {v['output']['duration']!r}: "
+                    "the fault happens after the run ends (time must be < output.duration)")
+        if f["tether"] >= mt["count"]:
+            return (f"{name}.tether = {f['tether']!r}: main_tether.count = {mt['count']}, so tether must be in "
+                    f"[0, {mt['count'] - 1}]")
+        earlier = seen.setdefault((kind, f["tether"]), i)
+        if earlier != i:
+            what = "a tether is cut once" if kind == "cut" else "one fault of a kind per tether"
+            return f"{name} repeats fault.{earlier} (kind = {kind!r}, tether = {f['tether']}): {what}"
+        if kind == "cut":
+            if f["distance"] is not None and f["distance"] > mt["length"]:
+                return (f"{name}.distance = {f['distance']!r}: beyond the tether's end (must be <= "
+                        f"main_tether.length = {mt['length']!r})")
+            if f["distance"] is None and f["element"] >= mt["elements"]:
+                return (f"{name}.element = {f['element']!r}: main_tether.elements = {mt['elements']}, so element "
+                        f"must be in [0, {mt['elements'] - 1}]")
+            if v["solver"]["method"] in ("ros34pw2", "ros34pw3"):
+                return (f"{name} (a cut) with solver.method = {v['solver']['method']!r}: the Rosenbrock-W "
+                        "methods' condensed solve assumes uncut tethers (use 'auto' or an explicit method)")
+            at_node = cut_place(f, mt["length"], mt["elements"])[1] == 1.0
+            if mt["mass_matrix"] == "lumped" and not at_node:
+                return (f"{name} cuts inside an element with main_tether.mass_matrix = 'lumped': splitting a "
+                        "lumped element does not conserve angular momentum (cut at a node, fraction = 1, or use "
+                        "the consistent mass matrix)")
+        if kind == "stuck_thruster" and f["force"] is None and v["control"]["mode"] != "hub+remote":
+            return (f"{name} (a stuck thruster frozen at its control force) with control.mode = "
+                    f"{v['control']['mode']!r}: the remote units' thrusters are not used (set {name}.force)")
+    return None
+
+
+def cut_place(fault: Mapping[str, Any], length: float, elements: int) -> tuple[int, float]:
+    """Where a cut fault severs its tether: ``(element, fraction)``, 0-based, the fraction in (0, 1].
+
+    From ``distance`` (m from the anchor, unstretched) when given, else the
+    fault's ``element`` and ``fraction``; a cut within 1e-9 of an element's
+    length from a node is at that node (fraction 1 of the element inside).
+    """
+    if fault["distance"] is None:
+        element, fraction = fault["element"], fault["fraction"]
+    else:
+        place = fault["distance"] / (length / elements)
+        element = min(max(math.ceil(place - 1e-9) - 1, 0), elements - 1)
+        fraction = place - element
+    return element, (1.0 if fraction > 1.0 - 1e-9 else min(fraction, 1.0))
+
+
 def check_consistency(v: Mapping[str, Mapping[str, Any]]) -> None:
     """Apply every :data:`RULES` entry; raise ConfigError on the first refusal."""
     for rule in RULES:
@@ -201,9 +260,53 @@ def check_consistency(v: Mapping[str, Mapping[str, Any]]) -> None:
             raise ConfigError(message)
 
 
-def resolve(sections: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
-    """Validate user sections and fill in defaults; return nested plain dicts."""
+FAULT_COMMON = frozenset({"kind", "time", "tether"})
+"""The keys every kind of fault has."""
+
+FAULT_APPLIES = {"cut": frozenset({"element", "fraction", "distance"}), "stuck_thruster": frozenset({"force"}),
+                 "voltage_loss": frozenset({"voltage"})}
+"""The keys of each kind of fault beyond :data:`FAULT_COMMON`."""
+
+
+def fault_keys_given(fault: Mapping[str, Any]) -> dict[str, Any]:
+    """The keys of a resolved fault that mean something for its kind (``distance`` or ``element`` and
+    ``fraction`` for a cut; unset optional keys left out): what writing it back needs."""
+    keys = FAULT_COMMON | FAULT_APPLIES[fault["kind"]]
+    if fault["kind"] == "cut":
+        keys = keys - ({"element", "fraction"} if fault["distance"] is not None else {"distance"})
+    return {k: v for k, v in fault.items() if k in keys and v is not None}
+
+
+def _resolve_faults(given: Any) -> list[dict[str, Any]]:
+    """The ``[[fault]]`` list validated key by key (``fault.<i>.<key>`` in messages), defaults filled in."""
+    if isinstance(given, Mapping) or not isinstance(given, (list, tuple)):
+        raise ConfigError(f"fault must be a list of tables ([[fault]] in TOML, a list of dicts in Python), "
+                          f"got {type(given).__name__} {short(given)!r}")
+    out = []
+    for i, entry in enumerate(given):
+        if not isinstance(entry, Mapping):
+            raise ConfigError(f"fault.{i} must be a table of keys, got {type(entry).__name__} {short(entry)!r}")
+        for name in entry:
+            if name not in FAULT_KEYS:
+                hint = suggest(str(name), FAULT_KEYS, prefix=f"fault.{i}.")
+                raise ConfigError(f"unknown key 'fault.{i}.{name}'{hint or '; keys of [[fault]] are ' + ', '.join(FAULT_KEYS)}")
+        kind = coerce(f"fault.{i}.kind", FAULT_KEYS["kind"], entry.get("kind", FAULT_KEYS["kind"].default))
+        for name in entry:
+            if name not in FAULT_COMMON | FAULT_APPLIES[kind]:
+                raise ConfigError(f"fault.{i}.{name} does not apply to kind = {kind!r} (its keys are "
+                                  f"{', '.join(sorted(FAULT_COMMON | FAULT_APPLIES[kind]))})")
+        if "distance" in entry and ("element" in entry or "fraction" in entry):
+            raise ConfigError(f"fault.{i}: give distance, or element and fraction, not both")
+        out.append({name: coerce(f"fault.{i}.{name}", key, entry.get(name, key.default))
+                    for name, key in FAULT_KEYS.items()})
+    return out
+
+
+def resolve(sections: Mapping[str, Any]) -> dict[str, Any]:
+    """Validate user sections and fill in defaults; return nested plain dicts (``fault``: a list of them)."""
     for section, given in sections.items():
+        if section == "fault":
+            continue
         if section not in SCHEMA:
             raise unknown_section(section)
         if not isinstance(given, Mapping):
@@ -220,6 +323,7 @@ def resolve(sections: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
             name: coerce(f"{section}.{name}", key, given.get(name, key.default))
             for name, key in keys.items()
         }
+    values["fault"] = _resolve_faults(sections.get("fault", ()))
     check_consistency(values)
     return values
 
@@ -241,6 +345,8 @@ def ringing(v: Mapping[str, Mapping[str, Any]]) -> str | None:
         return "deployment.enabled = true: node releases and the reels' stop ring the tethers' axial waves"
     if v["initial"]["state"] == "unstretched":
         return "initial.state = 'unstretched': the tethers ring axially from a start away from the spinning equilibrium"
+    if any(f["kind"] == "cut" for f in v["fault"]):
+        return "a cut: the tension released at the cut rings the tethers' axial waves"
     return None
 
 
@@ -371,6 +477,29 @@ def _checkpoint_never(v):
     if out["checkpoint_interval"] is not None and out["checkpoint_interval"] > out["duration"]:
         return (f"output.checkpoint_interval = {out['checkpoint_interval']:g} s is longer than "
                 f"output.duration = {out['duration']:g} s: no checkpoint will be written")
+    return None
+
+
+SHORT_PIECE = 0.1
+"""A cut leaving a piece of an element shorter than this share of it is warned about (its axial mode is
+``1 / share`` times faster than the element's, and an explicit step shrinks as much)."""
+
+
+@_warning("fault", "main_tether.length", "main_tether.elements",
+          doc="A cut that leaves a piece shorter than a tenth of an element (a stiff piece that shortens an "
+              "explicit step as much).")
+def _short_piece(v):
+    mt = v["main_tether"]
+    for i, f in enumerate(v["fault"]):
+        if f["kind"] != "cut":
+            continue
+        _, fraction = cut_place(f, mt["length"], mt["elements"])
+        piece = min(fraction, 1.0 - fraction) if fraction < 1.0 else 1.0
+        if piece < SHORT_PIECE:
+            size = piece * mt["length"] / mt["elements"]
+            return (f"fault.{i} cuts {size:.3g} m from a node: a piece that short is {1 / piece:.0f} times "
+                    "stiffer than an element, and an explicit step shrinks as much (cut at the node, "
+                    "fraction = 1, if its place does not matter)")
     return None
 
 

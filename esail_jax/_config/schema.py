@@ -115,6 +115,7 @@ SECTION_DOCS: Mapping[str, str] = MappingProxyType(
         "initial": "The initial state.",
         "solver": "Time integration and constraint handling.",
         "output": "Run length, saving and progress reporting.",
+        "fault": "Faults in flight, each a [[fault]] table (repeatable): a main tether cut, a remote unit's thruster stuck, a tether's voltage lost, from a time on (docs/faults.md).",
     }
 )
 
@@ -231,6 +232,24 @@ _SCHEMA: dict[str, dict[str, Key]] = {
         "checkpoint_interval": _f(None, "s", "Simulated time between checkpoints; unset: no checkpoints.", optional=True, **_POS),
     },
 }
+
+FAULT_KINDS = ("cut", "stuck_thruster", "voltage_loss")
+"""The kinds of ``[[fault]]``: a main tether severed, a remote unit's thruster frozen, a tether's voltage lost."""
+
+FAULT_KEYS: Mapping[str, Key] = MappingProxyType({
+    "kind": _s("cut", "What fails: 'cut' severs main tether `tether` (the outer part keeps its remote unit and the aux tethers, and loses the voltage); 'stuck_thruster' freezes remote unit `tether`'s control force; 'voltage_loss' sets tether `tether`'s voltage to `voltage`.", FAULT_KINDS),
+    "time": _f(3600.0, "s", "When the fault happens.", **_POS),
+    "tether": _i(0, "1", "Which main tether (or its remote unit), 0-based as the results' tether index.", lo=0, hi=63),
+    "element": _i(0, "1", "cut: the severed element, 0-based from the hub (the root element is 0).", lo=0, hi=399),
+    "fraction": _f(0.5, "1", "cut: where along the element, from its hub end; 1 cuts at its outer node.", lo=0.0, lo_open=True, hi=1.0),
+    "distance": _f(None, "m", "cut: where, as the unstretched distance from the anchor; overrides element and fraction.", optional=True, **_POS),
+    "force": _f(None, "N", "stuck_thruster: the force it is stuck at, along the spin direction; unset: the control force at `time`.", optional=True),
+    "voltage": _f(0.0, "V", "voltage_loss: the tether's voltage from `time` on.", **_NONNEG),
+})
+"""The keys of one ``[[fault]]`` table (named ``fault.<i>.<key>``, ``i`` its 0-based place in the list)."""
+
+FAULT_SWEEPABLE = frozenset({"time", "tether", "element", "fraction", "distance", "force", "voltage"})
+"""The keys of a fault a sweep may vary (traced: a new value never recompiles); ``kind`` is structural."""
 
 SCHEMA: Mapping[str, Mapping[str, Key]] = MappingProxyType(
     {name: MappingProxyType(keys) for name, keys in _SCHEMA.items()}

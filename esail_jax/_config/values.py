@@ -17,7 +17,7 @@ import math
 import numbers
 from typing import Any
 
-from .schema import DOTTED_KEYS, SCHEMA, ConfigError, Key
+from .schema import DOTTED_KEYS, FAULT_KEYS, SCHEMA, ConfigError, Key
 
 def suggest(word: str, candidates, prefix: str = "") -> str:
     """'; did you mean 'x'?' for the nearest candidate, or ''."""
@@ -45,6 +45,31 @@ def unknown_key(section: str, name: str) -> ConfigError:
     if not hint:
         hint = f"; keys of [{section}] are {', '.join(SCHEMA[section])}"
     return ConfigError(f"unknown key '{dotted}'{hint}")
+
+
+def fault_name(dotted: str) -> tuple[int, str] | None:
+    """``'fault.<i>.<key>'`` -> ``(i, key)`` checked against :data:`FAULT_KEYS`; None for any other name
+    (``'fault'`` itself, the whole list, included)."""
+    head, dot, rest = dotted.partition(".")
+    if head != "fault" or not dot:
+        return None
+    index, dot, name = rest.partition(".")
+    if not dot or not index.isdigit() or not name or "." in name:
+        raise ConfigError(f"'{dotted}' is not a 'fault.<i>.<key>' name (i the fault's 0-based place in the "
+                          f"[[fault]] list; keys are {', '.join(FAULT_KEYS)})")
+    if name not in FAULT_KEYS:
+        hint = suggest(name, FAULT_KEYS, prefix=f"fault.{index}.")
+        raise ConfigError(f"unknown key '{dotted}'{hint or '; keys of [[fault]] are ' + ', '.join(FAULT_KEYS)}")
+    return int(index), name
+
+
+def key_of(dotted: str) -> Key:
+    """The :class:`Key` of a dotted name: ``section.key``, or ``fault.<i>.key`` (ConfigError if unknown)."""
+    fault = fault_name(dotted)
+    if fault is not None:
+        return FAULT_KEYS[fault[1]]
+    section, name = split_dotted(dotted)
+    return SCHEMA[section][name]
 
 
 def split_dotted(dotted: str) -> tuple[str, str]:
@@ -149,8 +174,7 @@ def parse_override(text: str) -> tuple[str, Any]:
     dotted, raw = dotted.strip(), raw.strip()
     if not eq or not dotted:
         raise ConfigError(f"bad override {text!r}: expected 'section.key=value'")
-    section, name = split_dotted(dotted)
-    return dotted, _parse_value(dotted, SCHEMA[section][name], raw)
+    return dotted, _parse_value(dotted, key_of(dotted), raw)
 
 
 def _parse_value(dotted: str, key: Key, raw: str) -> Any:
@@ -196,5 +220,5 @@ def parse_vary(text: str) -> tuple[str, list]:
         raise ConfigError(f"--vary {dotted}: the list of values is empty")
     if not all(items):
         raise ConfigError(f"--vary {dotted}={raw}: empty value in the list")
-    section, name = split_dotted(dotted)
-    return dotted, [_parse_value(dotted, SCHEMA[section][name], item) for item in items]
+    key = key_of(dotted)
+    return dotted, [_parse_value(dotted, key, item) for item in items]

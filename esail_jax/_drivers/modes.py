@@ -315,6 +315,9 @@ def _model_of(cfg: Config) -> Model:
     if cfg.deployment.enabled:
         raise ConfigError("deployment.enabled = true: the modes are those of a standing sail; "
                           "set deployment.enabled = false (the deployed length is main_tether.length)")
+    if cfg.fault:
+        raise ConfigError(f"{len(cfg.fault)} [[fault]] table(s): the modes are those of the intact sail about its "
+                          "equilibrium; remove the faults")
     return model_from_config(cfg)
 
 

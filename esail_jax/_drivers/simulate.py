@@ -30,6 +30,7 @@ from .._model import initial
 from .._runtime import precision
 from .._runtime.compilation import CompileClock, stored
 from .._model.deployment import deployment_segments, first_system, solve_deploying
+from .._model.fault_run import solve_faulted
 from .._model.dynamics import State
 from .failures import FailureMonitor, settle
 from .._solvers.integrate import (SAVE_WINDOW, SEGMENT_STEPS, STATUS, Solution, chunk_ends, integrate_system, save_window,
@@ -73,6 +74,8 @@ def solve(model: Model, y0=None) -> Solution:
         y0 = start(model)
     if model.structure.deployment:
         return solve_deploying(model, y0)
+    if model.structure.faults:
+        return solve_faulted(model, y0)
     system = assemble(model.structure, model.params)
     c = model.controls
     ts = jnp.clip(model.ts, c.start, c.duration)
@@ -92,7 +95,7 @@ def _segment(model: Model, y0: State) -> dict:
     ``observables``, ``final`` ``(q, qd)``, ``t_end`` (s), ``status`` (an index of ``STATUS``), ``stats``."""
     sol = solve(model, y0)
     return {"observables": sol.observables, "final": (sol.final.q, sol.final.qd), "t_end": sol.t_end,
-            "status": status_code(sol.result), "stats": sol.stats}
+            "status": status_code(sol.result), "stats": sol.stats, "frozen": sol.frozen}
 
 
 _STEP_COUNTS = ("num_steps", "num_accepted_steps", "num_rejected_steps")
@@ -123,6 +126,8 @@ class _Run:
             self.wall0 = float(resume_from.attrs.get("wall_time", 0.0))
             self.compile_before = float(resume_from.attrs.get("compile_time", 0.0))
             self.monitor.check(*self.pieces[0], stop=False)  # rebuild the slack clocks (and flags)
+            if "fault_frozen" in resume_from.attrs:
+                self.keep_frozen(np.atleast_1d(np.asarray(resume_from.attrs["fault_frozen"], np.float64)))
         self.started = time.perf_counter()
 
     @property
@@ -168,7 +173,19 @@ class _Run:
             t_end = float(times[-1])
         self.pieces.append((times, piece))
         self.y0, self.t_now = State(*sol["final"]), t_end
+        self.keep_frozen(np.asarray(sol["frozen"]))
 
+    def keep_frozen(self, frozen):
+        """Hold the forces stuck thrusters were frozen at (N, (F,)) as given values for the segments after."""
+        p = self.model.params
+        if not frozen.size:
+            return
+        read = (np.asarray(p.fault_given) == 0) & (np.asarray(p.fault_time) <= self.t_now)
+        read &= np.array([kind == "stuck_thruster" for kind in self.model.structure.faults])
+        value = np.where(read, frozen, np.asarray(p.fault_value))
+        given = np.where(read, 1.0, np.asarray(p.fault_given))
+        self.model = eqx.tree_at(lambda m: (m.params.fault_value, m.params.fault_given), self.model,
+                                 (jnp.asarray(value), jnp.asarray(given)))
     def interrupt_if_asked(self, stop_at):
         """Stop (status ``interrupted``) on a caught signal or at ``stop_at`` (s), unless already done."""
         asked = Watch.signal or (stop_at is not None and self.t_now >= stop_at - 1e-9)
@@ -188,6 +205,10 @@ class _Run:
                 **{k: int(v) for k, v in zip(_STEP_COUNTS, self.stats)},
                 "wall_time": self.wall0 + time.perf_counter() - self.started}
         info["compile_time"] = float(self.compile_time)
+        if self.cfg.fault:
+            info["faults"] = "\n".join(config_mod.describe_faults(self.cfg))
+        if "stuck_thruster" in self.model.structure.faults:  # what a resumed run needs
+            info["fault_frozen"] = np.asarray(self.model.params.fault_value, np.float64)
         if self.cfg.warnings():
             info["config_warnings"] = "\n".join(self.cfg.warnings())
         return self.monitor.annotate(to_dataset(times, obs, self.model.structure, self.cfg, info))

@@ -91,7 +91,7 @@ def config_reference() -> str:
         "",
         _type_rules().replace("\n\n", "\n\n").rstrip(),
         "",
-        "Sections: " + ", ".join(f"[`[{s}]`](#{s})" for s in C.SCHEMA) + ".",
+        "Sections: " + ", ".join(f"[`[{s}]`](#{s})" for s in C.SCHEMA) + ", and the list [`[[fault]]`](#fault).",
         "",
     ]
     for section, keys in C.SCHEMA.items():
@@ -110,6 +110,18 @@ def config_reference() -> str:
             )
         lines.append("")
     lines += [
+        "## fault",
+        "",
+        C.SECTION_DOCS["fault"],
+        "Each `[[fault]]` table is one fault; in `--set`, sweeps and `cfg[...]` its keys are named",
+        "`fault.<i>.<key>`, `i` its 0-based place in the list. A key that does not apply to the fault's",
+        "kind is refused; every key but `kind` may be swept without recompiling (mode 'independent').",
+        "",
+        "| key | default | units | allowed | meaning |",
+        "| --- | --- | --- | --- | --- |",
+        *(f"| `fault.<i>.{name}` | {_value(key.default)} | {_cell(key.units)} | {_cell(_allowed(key))} | "
+          f"{_cell(key.doc)} |" for name, key in C.FAULT_KEYS.items()),
+        "",
         "## Rules across keys",
         "",
         "Values that are valid one by one but refused together (the message names every key involved):",
@@ -135,7 +147,7 @@ def _coordinates():
     """Coordinate name -> (units, long_name) exactly as :func:`esail_jax._io.results.to_dataset` writes them."""
     from .results import to_dataset
 
-    structure = types.SimpleNamespace(count=1, aux_count=1)
+    structure = types.SimpleNamespace(count=1, aux_count=1, cuts=1)
     ds = to_dataset([0.0], {}, structure, C.Config(), {})
     return {name: (ds[name].attrs.get("units", "-"), ds[name].attrs.get("long_name", "")) for name in ds.coords}
 

@@ -29,6 +29,7 @@ def coordinates(ts, structure) -> dict:
         "time": ("time", np.asarray(ts, float), {"units": "s", "long_name": "time since start"}),
         "tether": ("tether", np.arange(structure.count), {"units": "1", "long_name": "main tether index"}),
         "aux": ("aux", np.arange(structure.aux_count), {"units": "1", "long_name": "auxiliary tether index (RU i to RU i+1)"}),
+        "cut": ("cut", np.arange(structure.cuts), {"units": "1", "long_name": "cut fault, in [[fault]] order"}),
         "axis": ("axis", ["x", "y", "z"], {"long_name": "body axis (Xb, Yb, Zb)"}),
         "axis_inertial": ("axis_inertial", ["x", "y", "z"], {"long_name": "heliocentric ecliptic axis"}),
         "residual": ("residual", ["position", "velocity"], {"long_name": "constraint level"}),

@@ -13,8 +13,9 @@ import jax.numpy as jnp
 from . import environment, hub, solar_wind, tether, voltage
 from .constants import MU_SUN
 from .smallops import small_matmul
-from .gather import chain_forces, nodes, scatter
-from .mass import chain_mass_action, finish_solve, hub_block, hub_rows, split_solve
+from .faults import dormant, element_ends, gather_forces
+from .gather import chain_forces, cut_points, nodes, scatter
+from .mass import chain_mass_action, finish_solve, hub_block, hub_rows, main_mass_action, split_solve
 
 
 class State(eqx.Module):
@@ -36,7 +37,7 @@ def unit(v, axis=0):
     return jnp.where(n2 > 0, v / jnp.sqrt(safe), 0.0 * v)
 
 
-def spin_normal(ru, x_b):
+def spin_normal(ru, x_b, in_sail=None):
     """Spin-plane normal ``n`` (3,): the spin sense of the sail, ``+Xb`` in the nominal state.
 
     ``ru`` (3, m) remote-unit positions relative to the hub CM, numbered
@@ -45,11 +46,15 @@ def spin_normal(ru, x_b):
     order and never flipped, so the sail's spin rate, the hub's and both
     actuators share one sense at every sail angle in [-180, 180] deg.
     Fewer than three remote units span no plane: then ``n = Xb``.
+    ``in_sail`` (m,) leaves out the pairs with a unit no longer in the sail
+    (a cut tether's without an aux ring).
     """
     if ru.shape[1] < 3:
         return x_b
-    s = jnp.sum(jnp.cross(ru, jnp.roll(ru, -1, axis=1), axis=0), axis=1)
-    return unit(s)
+    pairs = jnp.cross(ru, jnp.roll(ru, -1, axis=1), axis=0)
+    if in_sail is not None:
+        pairs = pairs * (in_sail * jnp.roll(in_sail, -1))
+    return unit(jnp.sum(pairs, axis=1))
 
 
 def sail_spin_rate(b, bd, masses, n):
@@ -91,6 +96,9 @@ class Evaluation(eqx.Module):
     control_force: jax.Array  # (3, m) remote-unit control forces
     nutation_torque: jax.Array  # (3,) inertial hub nutation damping torque
     voltage: jax.Array  # (m,) main-tether voltages (V)
+    cut: jax.Array  # (3, c, 2) the cut ends A, B (esail_jax._model.faults)
+    cut_rate: jax.Array
+    tension_piece: jax.Array  # (c,) tension of each cut's outer piece (0 where there is none)
     plasma: jax.Array  # (3,) solar wind speed (m/s), electron density (m^-3), temperature (eV) at the hub
     multipliers: jax.Array  # (6,) hub constraint multipliers
 
@@ -107,16 +115,16 @@ def wind_at(t, sun_pos, p, model):
     return wind, jnp.stack([speed, density, temp])
 
 
-def _thrust_loads(main, wind, plasma, volts, p):
+def _thrust_loads(xa, xb, wind, plasma, volts, p):
     """Consistent thrust on the charged main tethers (27)-(28), per element end (3, m, Ne), the same at both.
 
+    ``xa``, ``xb`` (3, m, Ne) the elements' end nodes.
     ``wind`` (3,) and ``plasma`` (3,) (:func:`wind_at`) are taken at the hub
     CM: across a 10 km sail at 1 au they vary by ~1e-7 relative. ``volts``
     is a scalar or per tether (m, 1). The load is uniform along each element
     and acts over its current length; half goes to each node (exact
     consistent integration).
     """
-    xa, xb = ends(main)
     dx = xb - xa
     length = tether.length(dx)
     tangent = unit(dx)
@@ -134,26 +142,54 @@ def main_stiffness(system):
     return jnp.where(l0 > 0, l0, 1.0), ea * (l0 > 0)
 
 
-def element_forces(system, main, main_d, aux, aux_d):
+def main_element_ends(system, main, cut):
+    """The main elements' end nodes ``(xa, xb)`` (3, m, Ne) with the cuts in effect, and the cuts' outer
+    pieces' ``(pa, pb)`` (3, c): :func:`esail_jax._model.faults.element_ends`, or the chains' own without cuts."""
+    if not system.structure.cuts:
+        return ends(main), (cut[:, :, 0], cut[:, :, 1])
+    return element_ends(main, cut, system.faults)
+
+
+def piece_stiffness(system):
+    """The cuts' outer pieces' rest lengths (c,) m and E A (c,) N (none where a piece does not exist)."""
+    l0 = system.l0_piece
+    return jnp.where(l0 > 0, l0, 1.0), system.ea_main * (l0 > 0)
+
+
+def element_forces(system, main, main_d, aux, aux_d, cut, cut_d):
     """The tethers' internal forces (elastic and damping, tension only) on both ends of every element.
 
     ``main``, ``main_d``: main-tether node positions and velocities (3, m, Ne+1)
-    m, m/s; ``aux``, ``aux_d``: the aux tethers' (3, m, Na+1). Returns
-    ``(main_a, main_b), tension_main, (aux_a, aux_b), tension_aux``: forces
-    (3, m, Ne) N on each element's first and second node, and tensions
-    (m, Ne) N; without an aux ring the aux forces are ``None`` and its
-    tensions (0, Na). The one kernel of the elastic force: the vector field,
-    ``W`` and the starts all use it.
+    m, m/s; ``aux``, ``aux_d``: the aux tethers' (3, m, Na+1); ``cut``,
+    ``cut_d``: the cut ends (3, c, 2). Returns ``(main_a, main_b),
+    tension_main, (aux_a, aux_b), tension_aux, (piece_a, piece_b),
+    tension_piece``: forces (3, m, Ne) N on each element's first and second
+    node, tensions (m, Ne) N, and the same of the cuts' outer pieces (3, c),
+    (c,); without an aux ring the aux forces are ``None`` and its tensions
+    (0, Na). The one kernel of the elastic force: the vector field, ``W``
+    and the starts all use it.
     """
     s, p = system.structure, system.params
     sw = system.smooth_width
     l0_main, ea_main = main_stiffness(system)
-    args = (*ends(main), *ends(main_d), l0_main, ea_main, p.main_damping, sw)
+    (xa, xb), (pa, pb) = main_element_ends(system, main, cut)
+    (va, vb), (pva, pvb) = main_element_ends(system, main_d, cut_d)
+    args = (xa, xb, va, vb, l0_main, ea_main, p.main_damping, sw)
     main_ends, tension_main = tether.internal_forces(*args), tether.tension(*args)
+    args = (pa, pb, pva, pvb, *piece_stiffness(system), p.main_damping, sw)
+    piece_ends, tension_piece = tether.internal_forces(*args), tether.tension(*args)
     if not s.aux:
-        return main_ends, tension_main, (None, None), jnp.zeros((0, s.aux_elements))
+        return main_ends, tension_main, (None, None), jnp.zeros((0, s.aux_elements)), piece_ends, tension_piece
     args = (*ends(aux), *ends(aux_d), system.l0_aux, system.ea_aux, p.aux_damping, sw)
-    return main_ends, tension_main, tether.internal_forces(*args), tether.tension(*args)
+    return main_ends, tension_main, tether.internal_forces(*args), tether.tension(*args), piece_ends, tension_piece
+
+
+def main_nodal(system, fa, fb, ga, gb):
+    """Nodal forces of the main chains (3, m, Ne+1) and the cut ends (3, c, 2) from element end forces
+    (``fa``, ``fb`` (3, m, Ne); ``ga``, ``gb`` (3, c) on the outer pieces)."""
+    if not system.structure.cuts:
+        return chain_forces(fa, fb), None
+    return gather_forces(fa, fb, ga, gb, system.faults)
 
 
 def elastic_force(q, qd, system):
@@ -165,9 +201,11 @@ def elastic_force(q, qd, system):
     s = system.structure
     ph, main, aux = nodes(q, s, system.anchor_coeffs, system.active)
     _, main_d, aux_d = nodes(qd, s, system.anchor_coeffs, system.active)
-    main_ends, _, aux_ends, _ = element_forces(system, main, main_d, aux, aux_d)
+    main_ends, _, aux_ends, _, piece_ends, _ = element_forces(system, main, main_d, aux, aux_d,
+                                                             cut_points(q, s), cut_points(qd, s))
     f_aux = chain_forces(*aux_ends) if s.aux else jnp.zeros_like(aux)
-    return scatter(jnp.zeros_like(ph), chain_forces(*main_ends), f_aux, s, system.anchor_coeffs, system.active)
+    f_main, f_cut = main_nodal(system, *main_ends, *piece_ends)
+    return scatter(jnp.zeros_like(ph), f_main, f_aux, s, system.anchor_coeffs, system.active, f_cut)
 
 
 def growth_flux(chain_d, rate_a, rate_b, rho, lumped):
@@ -198,15 +236,17 @@ def evaluate(t, state, system):
     with jax.named_scope("kinematics"):
         ph, main, aux = nodes(q, s, system.anchor_coeffs, deployed)
         phd, main_d, aux_d = nodes(qd, s, system.anchor_coeffs, deployed)
+        cut, cut_d = cut_points(q, s), cut_points(qd, s)
         frame = hub.frame(ph, system.d)
         omega = hub.angular_velocity(ph, phd, system.d)
         ru, ru_d = main[:, :, -1] - ph[:, :1], main_d[:, :, -1] - phd[:, :1]
-        n = spin_normal(ru, frame[:, 0])
-        w_t = sail_spin_rate(ru, ru_d, system.ru_mass, n)
+        in_sail = system.faults.in_sail if s.faults else None
+        n = spin_normal(ru, frame[:, 0], in_sail)
+        w_t = sail_spin_rate(ru, ru_d, system.ru_mass if in_sail is None else system.ru_mass * in_sail, n)
 
     with jax.named_scope("tether_forces"):
-        (main_a, main_b), tension_main, (aux_a, aux_b), tension_aux = element_forces(system, main, main_d,
-                                                                                   aux, aux_d)
+        (main_a, main_b), tension_main, (aux_a, aux_b), tension_aux, (piece_a, piece_b), tension_piece = \
+            element_forces(system, main, main_d, aux, aux_d, cut, cut_d)
 
     with jax.named_scope("environment"):  # element loads are summed, then gathered to nodes once
         tidal = p.gravity * environment.tidal_tensor(ref_pos, MU_SUN)
@@ -219,7 +259,10 @@ def evaluate(t, state, system):
             voltages = voltage.tether_voltages(s.voltage_law, t, ru, ru_d, system.ru_mass, n, w_t, unit(sun_pos),
                                                frame[:, 1], wind, plasma, p, s.smooth_saturation)
             volts = voltages[:, None]
-        thrust_half = _thrust_loads(main, wind, plasma, volts, p)
+        if s.faults:  # a lost voltage; no charge beyond a cut
+            voltages = jnp.where(system.faults.volt_lost > 0, system.faults.volt_value, voltages)
+            volts = voltages[:, None] * system.faults.powered
+        thrust_half = _thrust_loads(*main_element_ends(system, main, cut)[0], wind, plasma, volts, p)
         thrust_nodes = chain_forces(thrust_half, thrust_half)
         main_a, main_b = main_a + thrust_half, main_b + thrust_half
         if s.deployment:
@@ -230,7 +273,7 @@ def evaluate(t, state, system):
                 grow_a, grow_b = growth_flux(aux_d, rate_a, system.l0_aux_rate - rate_a, p.aux_linear_density,
                                              s.aux_lumped)
                 aux_a, aux_b = aux_a + grow_a, aux_b + grow_b
-        f_main = chain_forces(main_a, main_b)
+        f_main, f_cut = main_nodal(system, main_a, main_b, piece_a, piece_b)
         f_aux = chain_forces(aux_a, aux_b) if s.aux else jnp.zeros_like(aux)
 
     with jax.named_scope("control"):
@@ -247,6 +290,11 @@ def evaluate(t, state, system):
         if s.control_mode == "hub+remote":
             force = saturate(p.gain_remote * (p.desired_spin_rate - w_t), p.max_force, s.smooth_saturation)
             f_ru = active * force * unit(jnp.cross(n[:, None], ru, axis=0))
+        if s.faults:  # units out of the sail are not controlled; a stuck thruster pushes at its frozen force
+            fl = system.faults
+            stuck = fl.stuck * fl.stuck_force * unit(jnp.cross(n[:, None], ru, axis=0))
+            f_ru = f_ru * fl.in_sail * (1.0 - fl.stuck) + stuck
+        if s.control_mode == "hub+remote" or s.faults:
             f_main = f_main.at[:, :, -1].add(f_ru)
         tau_n = jnp.zeros(3)
         if s.nutation_damping:  # a torque against the hub's angular velocity across its axis
@@ -257,7 +305,7 @@ def evaluate(t, state, system):
             f_hub = f_hub + hub.torque_force(tau_n, ph)
 
     with jax.named_scope("constraint_solve"):
-        force = scatter(f_hub, f_main, f_aux, s, system.anchor_coeffs, deployed)
+        force = scatter(f_hub, f_main, f_aux, s, system.anchor_coeffs, deployed, f_cut)
         part, a0_hub = split_solve(system, force)
         gravity = small_matmul(tidal, q)  # M^-1 (M G q) = G q
         a0_hub = a0_hub + gravity[:, :4]
@@ -276,11 +324,18 @@ def evaluate(t, state, system):
             m, ne = s.count, s.main_elements
             keep = jnp.tile(system.node_active[1:], m)
             accel = accel.at[:, 4 : 4 + m * ne].multiply(keep)
+        if s.cuts:  # cut ends not yet in use stay put
+            accel = accel * (1.0 - dormant(s, system.faults))
 
     with jax.named_scope("reactions"):
         _, main_dd, _ = nodes(accel, s, system.anchor_coeffs, deployed)
         relative = main_dd - small_matmul(tidal, main)  # f_main holds no gravity: M a - M G x
-        inertia = chain_mass_action(relative, system.l0_main, p.main_linear_density, s.main_lumped)
+        if s.cuts:
+            cut_rel = cut_points(accel, s) - small_matmul(tidal, cut.reshape(3, -1)).reshape(cut.shape)
+            inertia = main_mass_action(relative, cut_rel, system.l0_main, system.l0_piece, system.faults,
+                                       p.main_linear_density, s.main_lumped)[0]
+        else:
+            inertia = chain_mass_action(relative, system.l0_main, p.main_linear_density, s.main_lumped)
         at_anchor = 1.0 - system.node_active.at[0].set(0.0)  # the anchor and the reeled nodes on it
         anchor_force = jnp.sum((f_main - inertia) * at_anchor, axis=2)
 
@@ -289,7 +344,7 @@ def evaluate(t, state, system):
         ref_pos=ref_pos, ref_vel=ref_vel, tension_main=tension_main, tension_aux=tension_aux,
         thrust_nodes=thrust_nodes, anchor_force=anchor_force, spin_normal=n, sail_spin_rate=w_t,
         control_torque=tau_c, control_force=f_ru, nutation_torque=tau_n, voltage=voltages, plasma=plasma,
-        multipliers=lam,
+        multipliers=lam, cut=cut, cut_rate=cut_d, tension_piece=tension_piece,
     )
 
 
@@ -303,7 +358,8 @@ def taut(t, state, system):
     s = system.structure
     _, main, aux = nodes(state.q, s, system.anchor_coeffs, system.active)
     l0_main, _ = main_stiffness(system)
-    out = (tether.strain(*ends(main), l0_main) > 0.0) & (system.l0_main > 0)
+    out = (tether.strain(*main_element_ends(system, main, cut_points(state.q, s))[0], l0_main) > 0.0) \
+        & (system.l0_main > 0)
     if not s.aux:
         return out.ravel()
     return jnp.concatenate([out.ravel(), (tether.strain(*ends(aux), system.l0_aux) > 0.0).ravel()])

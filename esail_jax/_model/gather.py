@@ -11,7 +11,7 @@ import jax.numpy as jnp
 
 from .smallops import small_matmul
 
-__all__ = ["chain_forces", "nodes", "scatter"]
+__all__ = ["chain_forces", "cut_points", "nodes", "scatter"]
 
 
 def nodes(q, structure, anchor_coeffs, active=None):
@@ -33,18 +33,34 @@ def nodes(q, structure, anchor_coeffs, active=None):
     if not s.aux:
         return p, main, jnp.zeros((k, 0, na + 1), q.dtype)
     ru = main[:, :, -1]
-    inner = q[:, 4 + m * ne :].reshape(k, m, na - 1)
+    inner = q[:, 4 + m * ne : 4 + m * ne + m * (na - 1)].reshape(k, m, na - 1)
     aux = jnp.concatenate([ru[:, :, None], inner, jnp.roll(ru, -1, axis=1)[:, :, None]], axis=2)
     return p, main, aux
 
 
-def scatter(f_hub, f_main, f_aux, structure, anchor_coeffs, active=None):
-    """Generalized force (k, n) from nodal forces on hub points, main and aux nodes.
+def cut_points(q, structure):
+    """The cut ends ``A``, ``B`` (k, c, 2) of coordinates ``q`` (k, n): its last ``2 c`` columns."""
+    c = structure.cuts
+    return q[:, structure.n_points - 2 * c :].reshape(q.shape[0], c, 2)
 
-    The transpose of :func:`nodes`: anchor forces reach the hub through the
-    anchor coefficients (with those on reeled nodes), aux end forces reach
-    the remote-unit nodes.
+
+def scatter(f_hub, f_main, f_aux, structure, anchor_coeffs, active=None, f_cut=None):
+    """Generalized force (k, n) from nodal forces on hub points, main and aux nodes, and the cut ends.
+
+    The transpose of :func:`nodes` (and :func:`cut_points`): anchor forces
+    reach the hub through the anchor coefficients (with those on reeled
+    nodes), aux end forces reach the remote-unit nodes; ``f_cut`` (k, c, 2)
+    the forces on the cut ends (zero when None).
     """
+    out = _scatter(f_hub, f_main, f_aux, structure, anchor_coeffs, active)
+    if not structure.cuts:
+        return out
+    k = f_hub.shape[0]
+    cut = jnp.zeros((k, 2 * structure.cuts), f_hub.dtype) if f_cut is None else f_cut.reshape(k, -1)
+    return jnp.concatenate([out, cut], axis=1)
+
+
+def _scatter(f_hub, f_main, f_aux, structure, anchor_coeffs, active):
     s = structure
     k = f_hub.shape[0]
     if active is None:

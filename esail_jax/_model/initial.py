@@ -13,6 +13,7 @@ import optimistix as optx
 
 from .constants import MU_SUN
 from .dynamics import State, elastic_force
+from .faults import dormant
 from .gather import nodes
 
 
@@ -58,6 +59,7 @@ def _radial_positions(system, stretch_main):
         frac = jnp.arange(1, s.aux_elements) / s.aux_elements
         inner = ru[:, :, None] + (nxt - ru)[:, :, None] * frac[None, None, :]
         cols.append(inner.reshape(3, -1))
+    cols.append(jnp.zeros((3, 2 * s.cuts)))  # cut ends, dormant until their cut
     return jnp.concatenate(cols, axis=1)
 
 
@@ -83,12 +85,13 @@ def unstretched(system):
 
 
 def _deployed(system):
-    """Coordinate mask (n,): 0 for main-tether nodes still on a deployment reel, 1 elsewhere."""
+    """Coordinate mask (n,): 0 for main-tether nodes still on a deployment reel and cut ends not yet in use,
+    1 elsewhere."""
     s = system.structure
     mask = jnp.ones(s.n_points)
     if s.deployment:
         mask = mask.at[4 : 4 + s.count * s.main_elements].set(jnp.tile(system.node_active[1:], s.count))
-    return mask
+    return mask * (1.0 - dormant(s, system.faults))
 
 
 def equilibrium(system, *, rtol=1e-10, atol=1e-10, max_steps=100):
@@ -139,7 +142,8 @@ def equilibrium(system, *, rtol=1e-10, atol=1e-10, max_steps=100):
         sag = (3.0 * load * aux_length**4 / (64.0 * system.ea_aux)) ** (1.0 / 3.0)
         bow = sag * 4.0 * frac * (1.0 - frac)
         inner = aux[:, :, 1:-1] + out * bow[None, None, :]
-        q0 = q0.at[:, 4 + s.count * s.main_elements :].set(inner.reshape(3, -1))
+        first = 4 + s.count * s.main_elements
+        q0 = q0.at[:, first : first + inner.shape[1] * inner.shape[2]].set(inner.reshape(3, -1))
 
     def residual(free, args):
         # hub CM at the origin on the spin axis: the spin-plane projection of

@@ -12,7 +12,8 @@ import jax
 import jax.numpy as jnp
 
 from . import hub, tether
-from .gather import chain_forces, nodes, scatter
+from .faults import dormant, element_ends, gather_forces
+from .gather import chain_forces, cut_points, nodes, scatter
 from .smallops import small_matmul
 
 __all__ = ["MassParts", "chain_mass_action", "chain_node_masses", "element_mass_action", "element_masses",
@@ -39,6 +40,25 @@ def chain_mass_action(x, l0, rho, lumped):
     return chain_forces(*element_mass_action(x, l0, rho, lumped))
 
 
+def _end_mass_action(xa, xb, me):
+    """``M_e @ [xa, xb]`` at both ends for element mass matrices ``me`` (..., 2, 2) and ends (k, ...)."""
+    return (me[None, ..., 0, 0] * xa + me[None, ..., 0, 1] * xb, me[None, ..., 1, 0] * xa + me[None, ..., 1, 1] * xb)
+
+
+def main_mass_action(main, points, l0, l0_piece, faults, rho, lumped):
+    """``M @ x`` of the main chains with the cuts in effect: main nodes (k, m, Ne+1) and cut ends (k, c, 2).
+
+    ``main`` (k, m, Ne+1), ``points`` (k, c, 2) the cut ends; ``l0`` (m, Ne)
+    and ``l0_piece`` (c,) the rest lengths after the cuts (an outer piece
+    that does not exist has length 0, so no mass).
+    """
+    (xa, xb), (pa, pb) = element_ends(main, points, faults)
+    fa, fb = _end_mass_action(xa, xb, element_masses(l0, rho, lumped))
+    me_piece = jax.vmap(lambda length: tether.mass_matrix(rho, length, lumped))(l0_piece)
+    ga, gb = _end_mass_action(pa, pb, me_piece)
+    return gather_forces(fa, fb, ga, gb, faults)
+
+
 class MassParts(eqx.Module):
     """What the mass matrix is built from: hub, element rest lengths and point masses.
 
@@ -55,6 +75,8 @@ class MassParts(eqx.Module):
     ru_mass: jax.Array  # (m,)
     reel_mass: jax.Array  # (m,)
     node_active: jax.Array  # (Ne+1,)
+    faults: object = None  # the faults in effect (esail_jax._model.faults.Faults); None: none
+    l0_piece: jax.Array = None  # (c,) the cuts' outer pieces (m)
 
 
 def mass_action(q, parts, hub_mass=None, dummy=True):
@@ -69,14 +91,21 @@ def mass_action(q, parts, hub_mass=None, dummy=True):
     active = parts.node_active if s.deployment else None
     ph, main, aux = nodes(q, s, anchor_coeffs, active)
     f_hub = ph @ hub.mass_matrix(p.hub_mass if hub_mass is None else hub_mass, p.hub_radius, p.hub_height, d)
-    f_main = chain_mass_action(main, parts.l0_main, p.main_linear_density, s.main_lumped)
+    if s.cuts:
+        f_main, f_cut = main_mass_action(main, cut_points(q, s), parts.l0_main, parts.l0_piece, parts.faults,
+                                         p.main_linear_density, s.main_lumped)
+    else:
+        f_main, f_cut = chain_mass_action(main, parts.l0_main, p.main_linear_density, s.main_lumped), None
     f_main = f_main.at[:, :, -1].add(parts.ru_mass * main[:, :, -1])
     if s.aux:
         f_aux = chain_mass_action(aux, parts.l0_aux, p.aux_linear_density, s.aux_lumped)
     else:
         f_aux = jnp.zeros_like(aux)
     if active is None:
-        return scatter(f_hub, f_main, f_aux, s, anchor_coeffs)
+        out = scatter(f_hub, f_main, f_aux, s, anchor_coeffs, f_cut=f_cut)
+        if s.cuts and dummy:  # cut ends not yet in use
+            out = out + q * dormant(s, parts.faults)
+        return out
     f_main = f_main.at[:, :, 0].add(parts.reel_mass * main[:, :, 0])
     out = scatter(f_hub, f_main, f_aux, s, anchor_coeffs, active)
     k, m, ne = q.shape[0], s.count, s.main_elements

@@ -10,8 +10,8 @@ import jax.numpy as jnp
 
 from . import environment, hub, tether
 from .constants import MU_SUN
-from .dynamics import unit, evaluate, main_stiffness
-from .mass import chain_mass_action, chain_node_masses
+from .dynamics import evaluate, main_element_ends, main_stiffness, piece_stiffness, unit
+from .mass import chain_mass_action, chain_node_masses, main_mass_action
 
 
 
@@ -33,6 +33,18 @@ def _chain_potential(chain, l0, rho, tidal):
     return -0.5 * jnp.sum(chain * chain_mass_action(gx, l0, rho, False))
 
 
+def _main_potential(ev, system, tidal):
+    """Tidal potential (J) of the main chains, the cuts' ends and outer pieces included."""
+    p = system.params
+    if not system.structure.cuts:
+        return _chain_potential(ev.main, system.l0_main, p.main_linear_density, tidal)
+    gx = jnp.einsum("ij,jte->ite", tidal, ev.main)
+    gc = jnp.einsum("ij,jce->ice", tidal, ev.cut)
+    f_main, f_cut = main_mass_action(gx, gc, system.l0_main, system.l0_piece, system.faults,
+                                     p.main_linear_density, False)
+    return -0.5 * (jnp.sum(ev.main * f_main) + jnp.sum(ev.cut * f_cut))
+
+
 def _relative_potential_many(ref, x):
     """``phi(ref + x) - phi(ref)`` for x (3, ...)."""
     r = jnp.sqrt(ref @ ref)
@@ -50,16 +62,17 @@ def energy(ev, state, system):
     kinetic = 0.5 * jnp.sum(qd * system.mass_action(qd))
     momentum = qd @ system.first_moments
     sw = system.smooth_width
-    strain = jnp.sum(
-        tether.strain_energy(ev.main[:, :, :-1], ev.main[:, :, 1:], *main_stiffness(system), sw)
-    )
+    (xa, xb), (pa, pb) = main_element_ends(system, ev.main, ev.cut)
+    strain = jnp.sum(tether.strain_energy(xa, xb, *main_stiffness(system), sw))
+    if s.cuts:
+        strain = strain + jnp.sum(tether.strain_energy(pa, pb, *piece_stiffness(system), sw))
     if s.aux:
         strain = strain + jnp.sum(
             tether.strain_energy(ev.aux[:, :, :-1], ev.aux[:, :, 1:], system.l0_aux, system.ea_aux, sw)
         )
     ref = ev.ref_pos
     tidal = environment.tidal_tensor(ref, MU_SUN)
-    grav = _chain_potential(ev.main, system.l0_main, p.main_linear_density, tidal)
+    grav = _main_potential(ev, system, tidal)
     grav = grav + jnp.sum(system.ru_mass * _relative_potential_many(ref, ev.main[:, :, -1]))
     if s.aux:
         grav = grav + _chain_potential(ev.aux, system.l0_aux, p.aux_linear_density, tidal)
@@ -105,6 +118,26 @@ def angular_momentum(state, system):
     return h - total_mass(system) * jnp.cross(x_cm, v_cm)
 
 
+def sail_first_moment(ev, system):
+    """The sail's mass (kg) and first moment (3,) kg m about the hub CM: every main and aux element's mass
+    halved onto its two ends (the cuts' ends and outer pieces included), and the remote units; the hub is
+    left out."""
+    p = system.params
+    cm = ev.hub[:, 0]
+    (xa, xb), (pa, pb) = main_element_ends(system, ev.main - cm[:, None, None], ev.cut - cm[:, None, None])
+    half = 0.5 * p.main_linear_density * system.l0_main
+    first = jnp.sum(half * (xa + xb), axis=(1, 2))
+    first = first + jnp.sum(0.5 * p.main_linear_density * system.l0_piece * (pa + pb), axis=1)
+    first = first + (ev.main[:, :, -1] - cm[:, None]) @ system.ru_mass
+    mass = 2.0 * jnp.sum(half) + p.main_linear_density * jnp.sum(system.l0_piece) + jnp.sum(system.ru_mass)
+    if system.structure.aux:
+        half_aux = 0.5 * p.aux_linear_density * system.l0_aux
+        rel = ev.aux - cm[:, None, None]
+        first = first + jnp.sum(half_aux * (rel[:, :, :-1] + rel[:, :, 1:]), axis=(1, 2))
+        mass = mass + 2.0 * jnp.sum(half_aux)
+    return mass, first
+
+
 def _point_mask(system):
     """1 for position-like coordinates, 0 for the hub directions ``u``, ``v``."""
     return jnp.ones(system.structure.n_points).at[2:4].set(0.0)
@@ -144,14 +177,17 @@ def observe(t, state, system):
 
     deployed = system.l0_main[0] > 0
     root = (jnp.cumsum(deployed) == 1) & deployed  # the element at the anchor
-    m_main, m_aux = sail_masses(system)
     rel_main = ev.main - cm[:, None, None]
-    first = jnp.sum(rel_main * m_main[None], axis=(1, 2))
-    mass = jnp.sum(m_main)
-    if s.aux:
-        rel_aux = ev.aux - cm[:, None, None]
-        first = first + jnp.sum(rel_aux * m_aux[None], axis=(1, 2))
-        mass = mass + jnp.sum(m_aux)
+    if s.cuts:
+        mass, first = sail_first_moment(ev, system)
+    else:
+        m_main, m_aux = sail_masses(system)
+        first = jnp.sum(rel_main * m_main[None], axis=(1, 2))
+        mass = jnp.sum(m_main)
+        if s.aux:
+            rel_aux = ev.aux - cm[:, None, None]
+            first = first + jnp.sum(rel_aux * m_aux[None], axis=(1, 2))
+            mass = mass + jnp.sum(m_aux)
     r_cm_b = a.T @ (first / mass)
 
     force = jnp.sum(ev.thrust_nodes, axis=(1, 2))
@@ -202,7 +238,8 @@ def observe(t, state, system):
         ),
         "control_torque": ev.control_torque @ a[:, 0],
         "control_force": jnp.sum(ev.control_force * spin_dir, axis=0),
-        "tether_length_main": jnp.sum(system.l0_main, axis=1),
+        "tether_length_main": jnp.sum(system.l0_main, axis=1) + system.l0_piece @ jnp.sum(system.faults.hit, axis=2),
+        "tension_cut": ev.tension_piece,
         "tether_length_aux": jnp.sum(system.l0_aux, axis=1),
         "slack_elements": jnp.sum((ev.tension_main <= 0.0) & (system.l0_main > 0)).astype(jnp.float64),
         "nutation_torque": jnp.sqrt(ev.nutation_torque @ ev.nutation_torque),

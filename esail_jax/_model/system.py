@@ -27,6 +27,7 @@ import jax.numpy as jnp
 from .. import config
 from .._runtime import precision
 from . import hub
+from .faults import Faults, faults_in_effect, piece_lengths
 from .mass import MassParts, first_moments, mass_action, mode_count
 from .reel import deployed_parts
 
@@ -53,6 +54,7 @@ class Structure:
     nutation_damping: bool = _default("control.nutation_damping")
     wind_model: str = _default("environment.wind_model")
     voltage_law: object = _default("voltage_control.mode")  # a mode name, or a callable (esail_jax._model.voltage)
+    faults: tuple = ()  # the kind of each [[fault]], in order (config.FAULT_KINDS)
 
     @property
     def aux_count(self):
@@ -60,9 +62,14 @@ class Structure:
         return self.count if self.aux else 0
 
     @property
+    def cuts(self):
+        """Number of cut faults (each adds two columns to ``Q``)."""
+        return sum(kind == "cut" for kind in self.faults)
+
+    @property
     def n_points(self):
         """Number of columns of ``Q``."""
-        return 4 + self.count * self.main_elements + self.aux_count * (self.aux_elements - 1)
+        return 4 + self.count * self.main_elements + self.aux_count * (self.aux_elements - 1) + 2 * self.cuts
 
 
 _DEFAULTS = config.param_values(config.default_config())
@@ -129,6 +136,13 @@ class Params(eqx.Module):
     wind_density_sigma: jax.Array = _param("wind_density_sigma")
     wind_temperature_sigma: jax.Array = _param("wind_temperature_sigma")
     wind_angle: jax.Array = _param("wind_angle")
+    # the faults (config.fault_values), one entry each: time s, tether, element, fraction, value N or V, given
+    fault_time: jax.Array = _param("fault_time")
+    fault_tether: jax.Array = _param("fault_tether")
+    fault_element: jax.Array = _param("fault_element")
+    fault_fraction: jax.Array = _param("fault_fraction")
+    fault_value: jax.Array = _param("fault_value")
+    fault_given: jax.Array = _param("fault_given")
     # the wind table (esail_jax._model.solar_wind.table): times (k,) s and values (k, 3)
     wind_times: jax.Array = eqx.field(converter=precision.float64, default=(0.0, 1.0))
     wind_values: jax.Array = eqx.field(converter=precision.float64, default=((0.0, 0.0, 0.0), (0.0, 0.0, 0.0)))
@@ -150,6 +164,8 @@ class System(eqx.Module):
     ru_mass: jax.Array  # (m,) remote-unit masses (kg), with any stowed aux tether
     reel_mass: jax.Array  # (m,) undeployed main tether on the reel at each anchor (kg)
     node_active: jax.Array  # (Ne+1,) 1 for deployed main nodes (the anchor included), 0 on the reel
+    faults: Faults  # the faults in effect (zero-sized arrays without faults)
+    l0_piece: jax.Array  # (c,) rest lengths (m) of the cuts' outer pieces (0 for none)
     # deployment only (zeros, or no modes, otherwise): everything above is linear in time within a
     # segment, M(t) = M0 + tau M1 with V^T M0 V = I, V^T M1 V = diag(lambda), so that
     # M(t)^-1 = M0^-1 + V_r diag(1 / (1 + tau lambda) - 1) V_r^T over the r modes with lambda != 0
@@ -182,7 +198,7 @@ class System(eqx.Module):
     def mass_parts(self):
         """What :func:`mass_action` needs, as a :class:`MassParts`."""
         return MassParts(self.structure, self.params, self.d, self.anchor_coeffs, self.l0_main, self.l0_aux,
-                         self.ru_mass, self.reel_mass, self.node_active)
+                         self.ru_mass, self.reel_mass, self.node_active, self.faults, self.l0_piece)
 
     @property
     def active(self):
@@ -225,8 +241,13 @@ def anchor_coefficients(params, structure, d):
     )
 
 
-def assemble(structure, params, segment=None):
+def assemble(structure, params, segment=None, on=None, frozen=None):
     """Derive the :class:`System` (mass matrix factored once) from structure and parameters.
+
+    ``on`` (F,) marks the faults in effect (default: none yet) and ``frozen``
+    (F,) the forces (N) stuck thrusters were frozen at
+    (:func:`esail_jax._model.faults.faults_in_effect`): a cut changes the
+    element lengths and the mass matrix.
 
     A deploying structure takes the :class:`Segment` it is assembled for: its
     mass matrix is linear in time, ``M0 + tau M1``, and is diagonalised once
@@ -246,11 +267,12 @@ def assemble(structure, params, segment=None):
         t_ref = segment.t_ref
     else:
         if segment is None:
-            l0_main = jnp.full((m, s.main_elements), p.main_length / s.main_elements)
+            faults = faults_in_effect(s, p, on, frozen)
+            l0_main, l0_piece = piece_lengths(jnp.full((m, s.main_elements), p.main_length / s.main_elements), faults)
             l0_aux = jnp.full((s.aux_count, s.aux_elements), p.aux_length / s.aux_elements)
             zeros_m = jnp.zeros(m)
             parts = MassParts(s, p, d, coeffs, l0_main, l0_aux, zeros_m + p.remote_unit_mass, zeros_m,
-                              jnp.ones(s.main_elements + 1))
+                              jnp.ones(s.main_elements + 1), faults, l0_piece)
         else:
             parts = deployed_parts(s, p, coeffs, segment)[0]
         rate_parts = eqx.tree_at(lambda x: (x.l0_main, x.l0_aux, x.ru_mass, x.reel_mass), parts,
@@ -288,6 +310,8 @@ def assemble(structure, params, segment=None):
         ru_mass=parts.ru_mass,
         reel_mass=parts.reel_mass,
         node_active=parts.node_active,
+        faults=faults_in_effect(s, p) if parts.faults is None else parts.faults,
+        l0_piece=jnp.zeros(0) if parts.l0_piece is None else parts.l0_piece,
         t_ref=t_ref,
         tau=jnp.zeros(()),
         l0_main_rate=rate_parts.l0_main,

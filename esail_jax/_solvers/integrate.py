@@ -87,7 +87,8 @@ class Solution(eqx.Module):
     changed between slack and taut from one accepted step to the next, and
     ``first_crossing`` (s) the end of the first step where one did (``inf``
     if none); both are ``0``, ``inf`` unless the solve counted them
-    (``SolverOptions.count_slack``).
+    (``SolverOptions.count_slack``); ``frozen`` (F,) the force (N) each
+    stuck thruster of a run with faults is frozen at (0 for the others).
     """
 
     observables: dict
@@ -97,6 +98,7 @@ class Solution(eqx.Module):
     stats: dict
     crossings: jax.Array = eqx.field(default_factory=lambda: jnp.zeros((), jnp.int64))
     first_crossing: jax.Array = eqx.field(default_factory=lambda: jnp.asarray(jnp.inf))
+    frozen: jax.Array = eqx.field(default_factory=lambda: jnp.zeros(0))
 
 
 # --------------------------------------------------------------------------

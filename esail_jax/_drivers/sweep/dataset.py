@@ -16,14 +16,14 @@ __all__ = ["sweep_dataset"]
 
 
 def _coordinate(key, values):
-    kind = config_mod.SCHEMA[key.split(".")[0]][key.split(".")[1]].kind
+    spec = config_mod.key_of(key)
+    kind = spec.kind
     if kind is bool:
         return np.asarray(values, np.int8), {"long_name": f"{key} (1 = true)"}
     if kind is str:
         return np.asarray(values, object), {"long_name": key}
     data = np.asarray([np.nan if v is None else v for v in values], np.float64 if kind is float else np.int64)
-    units = config_mod.SCHEMA[key.split(".")[0]][key.split(".")[1]].units
-    return data, {"long_name": key, "units": units}
+    return data, {"long_name": key, "units": spec.units}
 
 
 def sweep_dataset(plan, out, chunk, n_devices, wall):

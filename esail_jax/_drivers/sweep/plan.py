@@ -71,6 +71,10 @@ def plan_sweep(cfg: Config, vary: Mapping[str, Sequence], *, zip: bool = False, 
     if not isinstance(vary, Mapping) or not vary:
         raise ConfigError("sweep: vary must map at least one 'section.key' to a list of values")
     keys = tuple(vary)
+    if mode == "shared" and cfg.fault:
+        raise ConfigError(f"sweep of a configuration with {len(cfg.fault)} [[fault]] table(s) in mode='shared': "
+                          "a fault splits each member's run at its time, which members sharing one step size "
+                          "cannot do; use mode='independent'")
     lists = []
     for key in keys:
         config_mod.varied_key(key, shared_step=mode == "shared")
