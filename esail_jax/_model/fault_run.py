@@ -5,7 +5,7 @@ import jax
 import jax.numpy as jnp
 
 from .dynamics import State, ends, evaluate, unit
-from .faults import cut_columns, faults_in_effect, one_hot
+from .faults import cut_columns, faults_in_effect, of_kind, one_hot
 from .gather import nodes
 from .system import assemble
 from .._solvers.integrate import Solution, integrate_system
@@ -17,7 +17,7 @@ def split(state, system, newly):
     """The state at a cut's time with the cuts in ``newly`` (F,) made: each cut's ends ``A`` and ``B`` at the
     material point of the severed element, with its velocity (``B`` at rest for a cut at a node)."""
     s, p = system.structure, system.params
-    cuts = jnp.asarray([i for i, k in enumerate(s.faults) if k == "cut"], jnp.int32)
+    cuts = of_kind(s, "cut")
     if not cuts.shape[0]:
         return state
     where = faults_in_effect(s, p, jnp.ones(len(s.faults)))  # every cut's element, as if it had happened
@@ -64,6 +64,7 @@ def solve_faulted(model, y0) -> Solution:
     count = times.shape[0]
     bounds = jnp.concatenate([jnp.sort(times), controls.duration[None]])
     frozen0 = params.fault_value * params.fault_given
+    reads = jnp.asarray([kind == "stuck_thruster" for kind in structure.faults]) & (params.fault_given == 0)
 
     def piece(system, state, t0, t1):
         return integrate_system(system, state, t0, t1, jnp.clip(ts, t0, t1), options=options, controls=controls)
@@ -71,7 +72,10 @@ def solve_faulted(model, y0) -> Solution:
     def on_at(t):
         return (times <= t).astype(jnp.float64)
 
-    probe = jax.eval_shape(lambda: piece(assemble(structure, params, on=on_at(controls.start), frozen=frozen0), y0, 0.0, controls.duration))
+    def system_at(t, frozen):
+        return assemble(structure, params, on=on_at(t), frozen=frozen)
+
+    probe = jax.eval_shape(lambda: piece(system_at(controls.start, frozen0), y0, 0.0, controls.duration))
     obs0 = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), probe.observables)
     stats0 = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), probe.stats)
 
@@ -82,16 +86,15 @@ def solve_faulted(model, y0) -> Solution:
 
         def advance(carry):
             state, t_now, result, obs_acc, stats, frozen = carry
-            system = assemble(structure, params, on=on_at(t_now), frozen=frozen)
+            system = system_at(t_now, frozen)
             sol = piece(system, state, t_now, t1)
             inside = (ts >= t_now) & (ts <= t1)
             obs_acc = jax.tree.map(lambda new, old: jnp.where(inside.reshape((-1,) + (1,) * (new.ndim - 1)), new, old),
                                    sol.observables, obs_acc)
             stats = jax.tree.map(lambda a, b: a + b, stats, sol.stats)
             newly = ((times > t_now) & (times <= sol.t_end)).astype(jnp.float64)
-            stuck = jnp.asarray([kind == "stuck_thruster" for kind in structure.faults])
             read = one_hot(params.fault_tether, structure.count) @ control_forces(sol.t_end, sol.final, system)
-            frozen = jnp.where(stuck & (newly > 0) & (params.fault_given == 0), read, frozen)
+            frozen = jnp.where(reads & (newly > 0), read, frozen)  # the law's force at its time
             final = split(sol.final, system, newly)
             return final, sol.t_end, sol.result, obs_acc, stats, frozen
 

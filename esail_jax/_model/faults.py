@@ -29,7 +29,8 @@ import jax.numpy as jnp
 
 from .gather import chain_forces
 
-__all__ = ["Faults", "cut_columns", "dormant", "element_ends", "faults_in_effect", "gather_forces", "piece_lengths"]
+__all__ = ["Faults", "cut_columns", "dormant", "element_ends", "faults_in_effect", "gather_forces", "of_kind",
+           "one_hot", "piece_lengths"]
 
 
 class Faults(eqx.Module):
@@ -64,6 +65,11 @@ def one_hot(index, size):
     return (jnp.arange(size) == jnp.round(index)[..., None]).astype(jnp.float64)
 
 
+def of_kind(structure, kind):
+    """Indices (k,) int32 of the faults of one kind, in ``[[fault]]`` order."""
+    return jnp.asarray([i for i, k in enumerate(structure.faults) if k == kind], jnp.int32)
+
+
 def faults_in_effect(structure, params, on=None, frozen=None):
     """The :class:`Faults` of a piece: ``on`` (F,) which faults have happened (default none), ``frozen`` (F,)
     the force (N) each stuck thruster with no given force had at its time."""
@@ -73,11 +79,7 @@ def faults_in_effect(structure, params, on=None, frozen=None):
     on = jnp.zeros(len(kinds)) if on is None else on
     frozen = jnp.zeros(len(kinds)) if frozen is None else frozen
     tether = one_hot(p.fault_tether, count)  # (F, m)
-
-    def of(kind):
-        return jnp.asarray([i for i, k in enumerate(kinds) if k == kind], jnp.int32)
-
-    cut, volt, stuck = of("cut"), of("voltage_loss"), of("stuck_thruster")
+    cut, volt, stuck = (of_kind(s, kind) for kind in ("cut", "voltage_loss", "stuck_thruster"))
     element = one_hot(p.fault_element[cut], ne)  # (c, Ne)
     cut_on = on[cut]
     hit = cut_on[:, None, None] * tether[cut][:, :, None] * element[:, None, :]

@@ -240,6 +240,7 @@ def observe(t, state, system):
         "control_force": jnp.sum(ev.control_force * spin_dir, axis=0),
         "tether_length_main": jnp.sum(system.l0_main, axis=1) + system.l0_piece @ jnp.sum(system.faults.hit, axis=2),
         "tension_cut": ev.tension_piece,
+        "remote_unit_distance": jnp.sqrt(jnp.sum(ru * ru, axis=0)),
         "tether_length_aux": jnp.sum(system.l0_aux, axis=1),
         "slack_elements": jnp.sum((ev.tension_main <= 0.0) & (system.l0_main > 0)).astype(jnp.float64),
         "nutation_torque": jnp.sqrt(ev.nutation_torque @ ev.nutation_torque),

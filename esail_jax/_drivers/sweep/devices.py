@@ -126,7 +126,8 @@ def run_chunk(structure, options, mode, params, controls, ts, chunk_size):
 
 
 def _obs_floats(structure) -> int:
-    size = {"axis": 3, "axis_inertial": 3, "tether": structure.count, "aux": structure.aux_count, "residual": 2}
+    size = {"axis": 3, "axis_inertial": 3, "tether": structure.count, "aux": structure.aux_count, "residual": 2,
+            "cut": structure.cuts}
     return sum(math.prod(size[d] for d in dims) for dims in DIMS.values())
 
 
