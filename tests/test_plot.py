@@ -30,7 +30,7 @@ def synthetic_run(count=4, aux=True, n=25, duration=3 * 3600.0, control=0.0, dep
     """A result Dataset with every observable: ``sin``/``cos`` of time with per-tether offsets."""
     rng = np.random.default_rng(seed)
     ts = np.linspace(0.0, duration, n)
-    sizes = {"tether": count, "aux": count if aux else 0, "axis": 3, "axis_inertial": 3, "residual": 2}
+    sizes = {"tether": count, "aux": count if aux else 0, "axis": 3, "axis_inertial": 3, "residual": 2, "cut": 0}
     phase = 2 * np.pi * ts / duration
     obs = {}
     for name, dims in DIMS.items():
@@ -43,7 +43,7 @@ def synthetic_run(count=4, aux=True, n=25, duration=3 * 3600.0, control=0.0, dep
     obs["control_force"] = control * np.ones((n, count))
     obs["tether_length_main"] = 100.0 + deploy * ts[:, None] * np.ones((n, count))
     obs["tether_length_aux"] = 80.0 * np.ones((n, sizes["aux"]))
-    structure = types.SimpleNamespace(count=count, aux_count=sizes["aux"])
+    structure = types.SimpleNamespace(count=count, aux_count=sizes["aux"], cuts=0)
     cfg = Config(main_tether={"count": count}, aux_tether={"enabled": aux})
     return to_dataset(ts, obs, structure, cfg, {"status": "ok", "message": "synthetic"})
 
