@@ -1,7 +1,9 @@
 """The aux ring's role: the paper's sail with one main tether cut at half its length after 1 h, with and
 without the ring (examples/cut_tether_ring.toml, examples/cut_tether_no_ring.toml; docs/faults.md).
 
-    python examples/cut_tether_study.py            # runs both (about 15 min on 2 cores), then the table
+    python examples/cut_tether_study.py            # runs both, then the table: the run without the ring
+                                                   # takes ~6 min on 2 cores, the one with it over 1.5 h
+                                                   # (the hub tumbles: ~1 500 steps per simulated second)
     python examples/cut_tether_study.py --table    # the table and figure from the result files alone
 
 Writes cut_study/ring.nc, cut_study/no_ring.nc and cut_study/cut_tether.png, and prints the numbers of
