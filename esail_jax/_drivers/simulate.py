@@ -186,6 +186,7 @@ class _Run:
         given = np.where(read, 1.0, np.asarray(p.fault_given))
         self.model = eqx.tree_at(lambda m: (m.params.fault_value, m.params.fault_given), self.model,
                                  (jnp.asarray(value), jnp.asarray(given)))
+
     def interrupt_if_asked(self, stop_at):
         """Stop (status ``interrupted``) on a caught signal or at ``stop_at`` (s), unless already done."""
         asked = Watch.signal or (stop_at is not None and self.t_now >= stop_at - 1e-9)

@@ -17,7 +17,7 @@ import jax
 import jax.numpy as jnp
 
 from .dynamics import State
-from .._solvers.integrate import Solution, integrate_system
+from .._solvers.integrate import Solution, empty_saves, integrate_piece, merge_piece
 from .reel import Segment, element_length
 from .system import assemble
 
@@ -126,26 +126,12 @@ def solve_deploying(model, y0) -> Solution:
     One solve per segment of the reel-out in a ``lax.scan``, then one solve
     of the sail it left (:func:`settled_system`) from the reels' stop on.
     """
-    structure, params, controls, ts, options = model.structure, model.params, model.controls, model.ts, model.options
+    structure, params, controls, ts = model.structure, model.params, model.controls, model.ts
     bounds, segments = deployment_segments(structure, params, controls.duration)
     stop = reel_stop(params)
     system0 = first_system(structure, params, segments)
 
-    def piece(system, state, t0, t1):
-        return integrate_system(system, state, t0, t1, jnp.clip(ts, t0, t1), options=options, controls=controls)
-
-    def merge(sol, t0, t1, obs_acc, stats):
-        """The saves of ``sol`` (from ``t0`` to ``t1``) in place of those accumulated, and its step counts added."""
-        inside = (ts >= t0) & (ts <= t1)
-        obs_acc = jax.tree.map(
-            lambda new, old: jnp.where(inside.reshape((-1,) + (1,) * (new.ndim - 1)), new, old),
-            sol.observables, obs_acc,
-        )
-        return obs_acc, jax.tree.map(lambda a, b: a + b, stats, sol.stats)
-
-    probe = jax.eval_shape(lambda: piece(system0, y0, 0.0, controls.duration))
-    obs0 = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), probe.observables)
-    stats0 = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), probe.stats)
+    obs0, stats0 = empty_saves(system0, y0, model)
 
     def segment_step(carry, k):
         state, t_now, result, obs_acc, stats = carry
@@ -156,8 +142,8 @@ def solve_deploying(model, y0) -> Solution:
             state, t_now, result, obs_acc, stats = carry
             seg = jax.tree.map(lambda x: x[k], segments)
             system = assemble(structure, params, seg)
-            sol = piece(system, state, t_now, t1)
-            obs_acc, stats = merge(sol, t_now, t1, obs_acc, stats)
+            sol = integrate_piece(system, state, t_now, t1, model)
+            obs_acc, stats = merge_piece(sol, t_now, t1, ts, obs_acc, stats)
             nxt = jax.tree.map(lambda x: x[jnp.minimum(k + 1, bounds.shape[0] - 2)], segments)
             reached = (t_now < bounds[k + 1]) & (sol.t_end >= bounds[k + 1])
             grow = reached & (k + 1 < bounds.shape[0] - 1) & (nxt.active > seg.active)
@@ -177,8 +163,8 @@ def solve_deploying(model, y0) -> Solution:
 
     def settle(carry):
         state, t_now, result, obs_acc, stats = carry
-        sol = piece(settled_system(structure, params), state, t_now, t1)
-        obs_acc, stats = merge(sol, t_now, t1, obs_acc, stats)
+        sol = integrate_piece(settled_system(structure, params), state, t_now, t1, model)
+        obs_acc, stats = merge_piece(sol, t_now, t1, ts, obs_acc, stats)
         return sol.final, sol.t_end, sol.result, obs_acc, stats
 
     state, t_end, result, obs, stats = jax.lax.cond(settled, settle, lambda c: c, carry)

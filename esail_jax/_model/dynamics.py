@@ -97,7 +97,6 @@ class Evaluation(eqx.Module):
     nutation_torque: jax.Array  # (3,) inertial hub nutation damping torque
     voltage: jax.Array  # (m,) main-tether voltages (V)
     cut: jax.Array  # (3, c, 2) the cut ends A, B (esail_jax._model.faults)
-    cut_rate: jax.Array
     tension_piece: jax.Array  # (c,) tension of each cut's outer piece (0 where there is none)
     plasma: jax.Array  # (3,) solar wind speed (m/s), electron density (m^-3), temperature (eV) at the hub
     multipliers: jax.Array  # (6,) hub constraint multipliers
@@ -344,7 +343,7 @@ def evaluate(t, state, system):
         ref_pos=ref_pos, ref_vel=ref_vel, tension_main=tension_main, tension_aux=tension_aux,
         thrust_nodes=thrust_nodes, anchor_force=anchor_force, spin_normal=n, sail_spin_rate=w_t,
         control_torque=tau_c, control_force=f_ru, nutation_torque=tau_n, voltage=voltages, plasma=plasma,
-        multipliers=lam, cut=cut, cut_rate=cut_d, tension_piece=tension_piece,
+        multipliers=lam, cut=cut, tension_piece=tension_piece,
     )
 
 

@@ -8,7 +8,7 @@ from .dynamics import State, ends, evaluate, unit
 from .faults import cut_columns, faults_in_effect, of_kind, one_hot
 from .gather import nodes
 from .system import assemble
-from .._solvers.integrate import Solution, integrate_system
+from .._solvers.integrate import Solution, empty_saves, integrate_piece, merge_piece
 
 __all__ = ["solve_faulted", "split"]
 
@@ -33,7 +33,7 @@ def split(state, system, newly):
 
     def update(q, point, rest_b):
         a = jnp.where(made > 0, point, q[:, cols[:, 0]])
-        b = jnp.where(made > 0, jnp.where(rest_b, point, 0.0 * point), q[:, cols[:, 1]])
+        b = jnp.where(made > 0, jnp.where(rest_b, point, jnp.zeros_like(point)), q[:, cols[:, 1]])
         return q.at[:, cols[:, 0]].set(a).at[:, cols[:, 1]].set(b)
 
     q = update(state.q, place(state.q), jnp.ones_like(frac, bool))
@@ -59,15 +59,12 @@ def solve_faulted(model, y0) -> Solution:
     from a segment's end has made them already). The solution's ``frozen`` (F,)
     holds the force each stuck thruster was frozen at, for the next segment.
     """
-    structure, params, controls, ts, options = model.structure, model.params, model.controls, model.ts, model.options
+    structure, params, controls, ts = model.structure, model.params, model.controls, model.ts
     times = params.fault_time
     count = times.shape[0]
     bounds = jnp.concatenate([jnp.sort(times), controls.duration[None]])
     frozen0 = params.fault_value * params.fault_given
     reads = jnp.asarray([kind == "stuck_thruster" for kind in structure.faults]) & (params.fault_given == 0)
-
-    def piece(system, state, t0, t1):
-        return integrate_system(system, state, t0, t1, jnp.clip(ts, t0, t1), options=options, controls=controls)
 
     def on_at(t):
         return (times <= t).astype(jnp.float64)
@@ -75,9 +72,7 @@ def solve_faulted(model, y0) -> Solution:
     def system_at(t, frozen):
         return assemble(structure, params, on=on_at(t), frozen=frozen)
 
-    probe = jax.eval_shape(lambda: piece(system_at(controls.start, frozen0), y0, 0.0, controls.duration))
-    obs0 = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), probe.observables)
-    stats0 = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), probe.stats)
+    obs0, stats0 = empty_saves(system_at(controls.start, frozen0), y0, model)
 
     def step(carry, k):
         state, t_now, result, obs_acc, stats, frozen = carry
@@ -87,11 +82,8 @@ def solve_faulted(model, y0) -> Solution:
         def advance(carry):
             state, t_now, result, obs_acc, stats, frozen = carry
             system = system_at(t_now, frozen)
-            sol = piece(system, state, t_now, t1)
-            inside = (ts >= t_now) & (ts <= t1)
-            obs_acc = jax.tree.map(lambda new, old: jnp.where(inside.reshape((-1,) + (1,) * (new.ndim - 1)), new, old),
-                                   sol.observables, obs_acc)
-            stats = jax.tree.map(lambda a, b: a + b, stats, sol.stats)
+            sol = integrate_piece(system, state, t_now, t1, model)
+            obs_acc, stats = merge_piece(sol, t_now, t1, ts, obs_acc, stats)
             newly = ((times > t_now) & (times <= sol.t_end)).astype(jnp.float64)
             read = one_hot(params.fault_tether, structure.count) @ control_forces(sol.t_end, sol.final, system)
             frozen = jnp.where(reads & (newly > 0), read, frozen)  # the law's force at its time

@@ -36,7 +36,7 @@ __all__ = ["Faults", "cut_columns", "dormant", "element_ends", "faults_in_effect
 class Faults(eqx.Module):
     """The faults in effect in one piece of a run (arrays; zero-sized without faults).
 
-    ``on`` (F,) 1 for each fault that has happened. Cuts (``c`` of them):
+    Cuts (``c`` of them):
     ``hit`` (c, m, Ne) one-hot of the severed element once it is cut (0
     before), ``fraction`` (c,) where along it, ``inside`` (c,) 1 once a cut
     inside an element has made its outer piece. Per tether or remote unit:
@@ -48,7 +48,6 @@ class Faults(eqx.Module):
     (N, along the spin direction).
     """
 
-    on: jax.Array
     hit: jax.Array
     fraction: jax.Array
     inside: jax.Array
@@ -95,7 +94,7 @@ def faults_in_effect(structure, params, on=None, frozen=None):
     force = jnp.where(p.fault_given[stuck] > 0, p.fault_value[stuck], frozen[stuck])
     stuck_on = jnp.sum(on[stuck][:, None] * tether[stuck], axis=0)
     stuck_force = jnp.sum((on[stuck] * force)[:, None] * tether[stuck], axis=0)
-    return Faults(on=on, hit=hit, fraction=fraction, inside=inside, powered=powered, in_sail=in_sail,
+    return Faults(hit=hit, fraction=fraction, inside=inside, powered=powered, in_sail=in_sail,
                   volt_lost=volt_lost, volt_value=volt_value, stuck=stuck_on, stuck_force=stuck_force)
 
 

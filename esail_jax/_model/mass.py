@@ -16,8 +16,8 @@ from .faults import dormant, element_ends, gather_forces
 from .gather import chain_forces, cut_points, nodes, scatter
 from .smallops import small_matmul
 
-__all__ = ["MassParts", "chain_mass_action", "chain_node_masses", "element_mass_action", "element_masses",
-           "finish_solve", "first_moments", "hub_block", "hub_rows", "mass_action", "mass_solve", "mode_count",
+__all__ = ["MassParts", "chain_mass_action", "element_mass_action", "element_masses",
+           "finish_solve", "first_moments", "hub_block", "hub_rows", "main_mass_action", "mass_action", "mass_solve", "mode_count",
            "split_solve"]
 
 
@@ -119,13 +119,6 @@ def first_moments(parts):
     """First moments (n,) kg: ``M`` applied to a unit translation of every position coordinate."""
     n = parts.structure.n_points
     return mass_action(jnp.ones((1, n)).at[0, 2:4].set(0.0), parts, dummy=False)[0]
-
-
-def chain_node_masses(l0, rho):
-    """Lumped node masses (t, e+1) of a chain (row sums of the consistent matrix too)."""
-    half = 0.5 * rho * l0
-    pad = jnp.zeros_like(half[:, :1])
-    return jnp.concatenate([half, pad], axis=1) + jnp.concatenate([pad, half], axis=1)
 
 
 def mass_solve(system, f):

@@ -11,7 +11,7 @@ import jax.numpy as jnp
 from . import environment, hub, tether
 from .constants import MU_SUN
 from .dynamics import evaluate, main_element_ends, main_stiffness, piece_stiffness, unit
-from .mass import chain_mass_action, chain_node_masses, main_mass_action
+from .mass import chain_mass_action, main_mass_action
 
 
 
@@ -143,20 +143,12 @@ def _point_mask(system):
     return jnp.ones(system.structure.n_points).at[2:4].set(0.0)
 
 
-def sail_masses(system):
-    """Lumped masses of main (m, Ne+1) and aux (m_aux, Na+1) nodes (kg), RUs included."""
-    p = system.params
-    m_main = chain_node_masses(system.l0_main, p.main_linear_density).at[:, -1].add(system.ru_mass)
-    m_aux = chain_node_masses(system.l0_aux, p.aux_linear_density)
-    return m_main, m_aux
-
-
 @jax.jit
 def observe(t, state, system):
     """All observables at time ``t`` (s) for ``state``: a dict of arrays (see :data:`esail_jax._io.variables.DIMS`)."""
     ev = evaluate(t, state, system)
     system = system.at(t)
-    s, p = system.structure, system.params
+    p = system.params
     q, qd = state.q, state.qd
     a = hub.frame(ev.hub, system.d)
     cm = ev.hub[:, 0]
@@ -178,16 +170,7 @@ def observe(t, state, system):
     deployed = system.l0_main[0] > 0
     root = (jnp.cumsum(deployed) == 1) & deployed  # the element at the anchor
     rel_main = ev.main - cm[:, None, None]
-    if s.cuts:
-        mass, first = sail_first_moment(ev, system)
-    else:
-        m_main, m_aux = sail_masses(system)
-        first = jnp.sum(rel_main * m_main[None], axis=(1, 2))
-        mass = jnp.sum(m_main)
-        if s.aux:
-            rel_aux = ev.aux - cm[:, None, None]
-            first = first + jnp.sum(rel_aux * m_aux[None], axis=(1, 2))
-            mass = mass + jnp.sum(m_aux)
+    mass, first = sail_first_moment(ev, system)
     r_cm_b = a.T @ (first / mass)
 
     force = jnp.sum(ev.thrust_nodes, axis=(1, 2))

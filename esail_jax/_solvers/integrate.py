@@ -398,3 +398,29 @@ def integrate_system(system, y0, t0, t1, ts, *, options: SolverOptions, controls
     return integrate(vector_field, y0, system, t0, t1, ts, _observe_projected,
                      options=options, controls=controls, jumps=jumps,
                      switches=taut if options.count_slack else None)
+
+
+# --------------------------------------------------------------------------
+# Runs solved piece by piece (a deployment's segments, the pieces between faults)
+
+
+def integrate_piece(system, y0, t0, t1, model) -> Solution:
+    """:func:`integrate_system` of one piece ``[t0, t1]`` (s) of ``model``'s run: every saved time clipped into it."""
+    ts = model.ts
+    return integrate_system(system, y0, t0, t1, jnp.clip(ts, t0, t1), options=model.options,
+                            controls=model.controls)
+
+
+def empty_saves(system, y0, model):
+    """Zero observables and step counts shaped as a piece of ``model``'s run saves them (nothing is solved)."""
+    probe = jax.eval_shape(lambda: integrate_piece(system, y0, 0.0, model.controls.duration, model))
+    zeros = lambda tree: jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), tree)  # noqa: E731
+    return zeros(probe.observables), zeros(probe.stats)
+
+
+def merge_piece(sol, t0, t1, ts, observables, stats):
+    """The saves of piece ``sol`` (from ``t0`` to ``t1``, s) in place of those accumulated, its step counts added."""
+    inside = (ts >= t0) & (ts <= t1)
+    observables = jax.tree.map(lambda new, old: jnp.where(inside.reshape((-1,) + (1,) * (new.ndim - 1)), new, old),
+                               sol.observables, observables)
+    return observables, jax.tree.map(lambda a, b: a + b, stats, sol.stats)
