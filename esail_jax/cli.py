@@ -1,4 +1,4 @@
-"""The ``esail`` command line: run, sweep, sensitivity, tune, modes, plot, check, resume.
+"""The ``esail`` command line: run, sweep, sensitivity, tune, modes, plot, animate, check, resume.
 
 Exit status: 0 on success, 2 on a bad command line or config (one line
 ``error: ...`` on stderr, no traceback), 1 on a numerical failure.
@@ -7,6 +7,7 @@ Exit status: 0 on success, 2 on a bad command line or config (one line
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import re
 import sys
@@ -89,8 +90,23 @@ def _cmd_check(args: argparse.Namespace) -> int:
     sys.stdout.write(f"# integrated with {choice.method} at rtol {choice.rtol:g}, atol {choice.atol:g}, {choice.reason}\n")
     for line in describe_faults(cfg):
         sys.stdout.write(f"# {line}\n")
+    if cfg.output.save_shape:
+        sys.stdout.write(f"# {_shape_memory(cfg)}\n")
     sys.stdout.write(cfg.to_toml())
     return EXIT_OK
+
+
+def _shape_memory(cfg: Config) -> str:
+    """What ``output.save_shape`` adds to the result: floats per saved time, saved times, MB."""
+    from esail_jax._io.variables import SHAPE, saved_floats
+    from esail_jax._model.model import structure_from_config
+    from esail_jax._solvers.integrate import save_times
+
+    structure = structure_from_config(cfg)
+    n = len(save_times(cfg.output.duration, cfg.output.save_interval))
+    shape, every = saved_floats(structure, SHAPE), saved_floats(structure)
+    return (f"output.save_shape: {shape} floats at each of {n} saved times, {8 * shape * n / 1e6:.3g} MB "
+            f"(the whole result {8 * every * n / 1e6:.3g} MB)")
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -280,14 +296,9 @@ def _cmd_sensitivity(args: argparse.Namespace) -> int:
 
     of = [o.strip() for o in args.of.split(",") if o.strip()]
     wrt = [k.strip() for k in args.wrt.split(",") if k.strip()]
-    try:
-        at = [float(t) for t in args.at.split(",") if t.strip()]
-    except ValueError:
-        raise UsageError(f"--at = {args.at!r}: expected times in seconds, e.g. 600 or 60,600") from None
+    at = _parse_times("--at", args.at)
     if not of or not wrt or not at:
         raise UsageError("--of, --at and --wrt each need at least one value")
-    if any(not math.isfinite(t) or t < 0 for t in at):
-        raise UsageError(f"--at = {args.at!r}: times must be finite and >= 0")
     cfg = _resolve_config(args.config, args.set)
     for name in of:
         gradients.parse_observable(name)
@@ -353,10 +364,92 @@ def _cmd_modes(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _cmd_plot(args: argparse.Namespace) -> int:
-    """Draw the paper's figure set for one or more run files (overlaid) as PNGs."""
+def _parse_times(option: str, text: str) -> list[float]:
+    """Comma-separated times in seconds (finite, >= 0), or a UsageError naming ``option``."""
+    try:
+        times = [float(t) for t in text.split(",") if t.strip()]
+    except ValueError:
+        raise UsageError(f"{option} = {text!r}: expected times in seconds, e.g. 600 or 60,600") from None
+    if any(not math.isfinite(t) or t < 0 for t in times):
+        raise UsageError(f"{option} = {text!r}: times must be finite and >= 0")
+    return times
+
+
+def _load_shape_run(path: str):
+    """One run file that saved its shapes, or a UsageError."""
+    from esail_jax._io import plot, sail_view
+
+    try:
+        ds = plot.load_run(path)
+        sail_view.require_shape(ds)
+    except (plot.RunFileError, sail_view.NoShapeError) as err:
+        raise UsageError(f"{path}: {err}") from None
+    return ds
+
+
+def _exaggeration(value: float | None) -> float | None:
+    if value is not None and not (math.isfinite(value) and value > 0):
+        raise UsageError(f"--exaggerate = {value!r}: must be a number > 0")
+    return value
+
+
+def _cmd_shape(args: argparse.Namespace) -> int:
+    """``esail plot RUN.nc --shape``: the sail in 3D at the chosen times, as PNGs."""
+    from esail_jax._io import plot, sail_view
+
+    if len(args.run_files) != 1:
+        raise UsageError(f"--shape draws one run; {len(args.run_files)} run files given")
+    if args.figures or args.label:
+        raise UsageError("--shape draws the sail itself; --figures and --label are for the time series")
+    times = _parse_times("--at", args.at) if args.at else None
+    ds = _load_shape_run(args.run_files[0])
+    frames = sail_view.FRAMES if args.frame in (None, "both") else (args.frame,)
+    outdir = Path(args.output) if args.output else Path(f"{Path(args.run_files[0]).stem}_figures")
+    if outdir.exists() and not outdir.is_dir():
+        raise UsageError(f"cannot write figures to '{outdir}': it is not a directory")
+    try:
+        written = plot.save_shapes(ds, outdir, times, frames=frames, exaggeration=_exaggeration(args.exaggerate),
+                                   dpi=args.dpi)
+    except OSError as err:
+        raise UsageError(f"cannot write figures to '{outdir}': {err.strerror or err}") from None
+    for path in written:
+        print(path)
+    return EXIT_OK
+
+
+def _cmd_animate(args: argparse.Namespace) -> int:
+    """``esail animate RUN.nc -o sail.gif|mp4``: the sail's 3D view over the run."""
     from esail_jax._io import plot
 
+    for name, value in (("--frames", args.frames), ("--fps", args.fps), ("--dpi", args.dpi)):
+        if not value > 0:
+            raise UsageError(f"{name} = {value}: must be > 0")
+    out = Path(args.output)
+    if out.suffix.lower() not in (".gif", ".mp4"):
+        raise UsageError(f"-o {out}: the animation file must end in .gif or .mp4")
+    ds = _load_shape_run(args.run_file)
+    try:
+        path = plot.animate(ds, out, frame=args.frame, frames=args.frames, fps=args.fps,
+                            exaggeration=_exaggeration(args.exaggerate), dpi=args.dpi)
+    except ValueError as err:
+        raise UsageError(str(err)) from None
+    except OSError as err:
+        raise UsageError(f"cannot write '{out}': {err.strerror or err}") from None
+    print(path)
+    return EXIT_OK
+
+
+def _cmd_plot(args: argparse.Namespace) -> int:
+    """Draw the paper's figure set for one or more run files (overlaid) as PNGs (``--shape``: the sail)."""
+    from esail_jax._io import plot
+
+    if args.dpi <= 0:
+        raise UsageError(f"--dpi = {args.dpi}: must be > 0")
+    if args.shape:
+        return _cmd_shape(args)
+    for option, value in (("--at", args.at), ("--frame", args.frame), ("--exaggerate", args.exaggerate)):
+        if value is not None:
+            raise UsageError(f"{option} goes with --shape")
     files = args.run_files
     labels = args.label or None
     if labels is not None and len(labels) != len(files):
@@ -368,8 +461,6 @@ def _cmd_plot(args: argparse.Namespace) -> int:
         for name in wanted:
             if name not in known:
                 raise UsageError(f"--figures: unknown figure '{name}'; figures are {', '.join(known)}")
-    if args.dpi <= 0:
-        raise UsageError(f"--dpi = {args.dpi}: must be > 0")
     try:
         runs = [plot.load_run(path) for path in files]  # every input checked before anything is written
     except plot.RunFileError as err:
@@ -503,7 +594,27 @@ def build_parser() -> argparse.ArgumentParser:
     plot.add_argument("--figures", metavar="NAME,...",
                       help="draw only these figures (default: all that the runs have, and overview)")
     plot.add_argument("--dpi", type=int, default=120, help="PNG resolution (default: 120)")
+    plot.add_argument("--shape", action="store_true",
+                      help="draw the sail itself in 3D (a run saved with output.save_shape = true)")
+    plot.add_argument("--at", metavar="T,...", help="--shape: times in s (default: the last saved time)")
+    plot.add_argument("--frame", choices=("hub", "inertial", "both"), default=None,
+                      help="--shape: the hub frame, the inertial axes, or both (default: both)")
+    plot.add_argument("--exaggerate", type=float, metavar="K",
+                      help="--shape: multiply the tethers' deflection from their straight line by K "
+                           "(default: a 1-2-5 factor showing the largest bow as 3%% of the span)")
     plot.set_defaults(func=_cmd_plot)
+
+    anim = sub.add_parser("animate", help="the sail's 3D view over a run, as a GIF or MP4")
+    anim.add_argument("run_file", metavar="RUN.nc", help="a result file saved with output.save_shape = true")
+    anim.add_argument("-o", "--output", default="sail.gif", metavar="SAIL.gif|mp4",
+                      help="animation file: .gif (Pillow) or .mp4 (ffmpeg); default: sail.gif")
+    anim.add_argument("--frame", choices=("hub", "inertial"), default="hub", help="view frame (default: hub)")
+    anim.add_argument("--frames", type=int, default=120, help="at most this many frames, evenly spread (default: 120)")
+    anim.add_argument("--fps", type=float, default=12.0, help="frames per second (default: 12)")
+    anim.add_argument("--exaggerate", type=float, metavar="K",
+                      help="multiply the tethers' deflection by K (default: one 1-2-5 factor for all frames)")
+    anim.add_argument("--dpi", type=int, default=90, help="frame resolution (default: 90)")
+    anim.set_defaults(func=_cmd_animate)
 
     check = sub.add_parser("check", help="validate a config and print it resolved")
     check.add_argument("config", metavar="CONFIG")
@@ -527,7 +638,7 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_OK if exit_.code is None else int(exit_.code)
     if args.command is None:
         parser.print_usage(sys.stderr)
-        _error("a command is required (run, sweep, sensitivity, tune, modes, plot, check, resume)")
+        _error("a command is required (run, sweep, sensitivity, tune, modes, plot, animate, check, resume)")
         return EXIT_USAGE
     try:
         with warnings.catch_warnings():

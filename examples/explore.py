@@ -47,6 +47,7 @@ cfg = es.default_config().replace(**{
     "attitude.sail_angle_deg": 30.0,     # spin axis 30 deg from the Sun line
     "output.duration": 4.0,              # s
     "output.save_interval": 0.1,         # s
+    "output.save_shape": True,           # every node's position too, for section 3's 3D view
     "output.progress": False,
     "solver.method": "tsit5",            # any explicit diffrax method (the default is rk4)
     "solver.rtol": 1e-6,
@@ -86,6 +87,25 @@ ds
 # %%
 print(ep.available_figures(ds))
 ep.figure("tensions", ds)
+
+# %% [markdown]
+# The sail itself, saved with `output.save_shape = true`: `ep.shape(ds, t)`
+# draws it in 3D at the saved time nearest `t` (s), in the hub frame
+# (`frame="hub"`, the spin axis up) or the inertial axes (`frame="inertial"`),
+# each tether's bow from its straight line multiplied by the factor in the
+# title, beside its true-scale profile. `ep.animate(ds, "sail.gif")` writes
+# the 3D view over the run (`esail plot RUN.nc --shape` and `esail animate
+# RUN.nc -o sail.gif` from the shell).
+
+# %%
+gif = ep.animate(ds, "explore_sail.gif", frames=20, dpi=60)
+try:
+    from IPython.display import Image, display
+
+    display(Image(filename=str(gif)))
+except ImportError:
+    print("wrote", gif)
+ep.shape(ds, 4.0, frame="inertial")
 
 # %% [markdown]
 # ## 4. Change a parameter and re-run without recompiling

@@ -64,9 +64,20 @@ def case_config(name):
     return es.load_config(HERE / f"{name}.toml").replace(**{"output.progress": False})
 
 
+OUTPUT_ONLY = ("save_shape",)
+"""Keys of ``[output]`` that only add saved variables: left out of the fingerprint at their default."""
+
+
 def fingerprint(cfg):
-    """A short hash of a resolved config's TOML text: it changes with any key or default."""
-    return hashlib.sha256(cfg.to_toml().encode()).hexdigest()[:16]
+    """A short hash of a resolved config's TOML text: it changes with any key or default, except the
+    :data:`OUTPUT_ONLY` keys at their default (they change what a run writes, not its numbers)."""
+    from esail_jax.config import SCHEMA
+
+    text = cfg.to_toml()
+    for key in OUTPUT_ONLY:
+        if getattr(cfg.output, key) == SCHEMA["output"][key].default:
+            text = re.sub(rf"^{key} = .*\n", "", text, flags=re.M)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
 def obtain(name, results, run=True):

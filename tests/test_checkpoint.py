@@ -124,4 +124,4 @@ def test_signal_stops_a_run_within_seconds(sig, tmp_path):
         assert ds.attrs["status"] == "interrupted" and ds.sizes["time"] > 1
         assert float(ds.time[-1]) <= t_stop < float(ds.time[-1]) + 10.0 < 40000.0
         np.testing.assert_array_equal(ds.time.values, part.time.values)
-    assert not [f for f in os.listdir(tmp_path) if f.endswith(".tmp")]  # no half-written temporaries
+    assert not [f for f in os.listdir(tmp_path) if ".tmp" in f]  # no half-written temporaries

@@ -78,6 +78,35 @@ def test_the_suite_runs_with_its_own_cache():
     assert compilation.cache_directory() == os.environ["ESAIL_JAX_CACHE"]
 
 
+FLAGS = " ".join(compilation.CODEGEN_FLAGS)
+
+
+@pytest.mark.parametrize("xla_flags, setting, version, expected", [
+    ("", None, "0.10.2", FLAGS),
+    ("--xla_force_host_platform_device_count=4", None, "0.10.0",
+     "--xla_force_host_platform_device_count=4 " + FLAGS),
+    ("--xla_cpu_use_fusion_emitters=true", None, "0.10.2", "--xla_cpu_use_fusion_emitters=true"),
+    ("--xla_llvm_disable_expensive_passes=false", None, "0.10.2", "--xla_llvm_disable_expensive_passes=false"),
+    ("", "default", "0.10.2", ""), ("", " Default ", "0.10.2", ""),
+    ("", None, "0.9.1", ""), ("", None, "0.11.0", ""), ("", None, "unknown", ""),
+])
+def test_the_codegen_flags_are_added_where_measured_and_not_asked_otherwise(xla_flags, setting, version, expected):
+    """XLA aborts on an unknown flag: only the measured jaxlib versions get them; a flag the user set, or
+    ESAIL_JAX_CODEGEN=default, wins."""
+    assert compilation.codegen_flags(xla_flags, setting, version) == expected
+
+
+def test_the_codegen_flags_are_in_effect_in_this_process():
+    """Set at import, before the backend started (the suite's process is the measured jaxlib)."""
+    from importlib import metadata
+
+    if not compilation.CODEGEN_JAXLIB[0] <= tuple(int(p) for p in metadata.version("jaxlib").split(".")[:2]) \
+            < compilation.CODEGEN_JAXLIB[1]:
+        pytest.skip("a jaxlib outside the measured versions gets XLA's defaults")
+    for flag in compilation.CODEGEN_FLAGS:
+        assert flag in os.environ["XLA_FLAGS"].split()
+
+
 def _decay(t, y, args):
     return -y
 

@@ -18,7 +18,7 @@ import xarray as xr
 from esail_jax import plot as ep
 from esail_jax.cli import main
 from esail_jax.config import Config
-from esail_jax._io.variables import DIMS
+from esail_jax._io.variables import DIMS, SHAPE
 from esail_jax._io.results import to_dataset, write_dataset
 
 REPO = Path(__file__).resolve().parents[1]
@@ -34,6 +34,8 @@ def synthetic_run(count=4, aux=True, n=25, duration=3 * 3600.0, control=0.0, dep
     phase = 2 * np.pi * ts / duration
     obs = {}
     for name, dims in DIMS.items():
+        if name in SHAPE:  # saved only with output.save_shape (tests/test_sail_view.py)
+            continue
         shape = (n,) + tuple(sizes[d] for d in dims)
         base = np.sin(phase).reshape((n,) + (1,) * len(dims))
         offset = np.arange(int(np.prod(shape[1:]))).reshape(shape[1:]) if dims else 0.0
@@ -43,7 +45,7 @@ def synthetic_run(count=4, aux=True, n=25, duration=3 * 3600.0, control=0.0, dep
     obs["control_force"] = control * np.ones((n, count))
     obs["tether_length_main"] = 100.0 + deploy * ts[:, None] * np.ones((n, count))
     obs["tether_length_aux"] = 80.0 * np.ones((n, sizes["aux"]))
-    structure = types.SimpleNamespace(count=count, aux_count=sizes["aux"], cuts=0)
+    structure = types.SimpleNamespace(count=count, aux_count=sizes["aux"], cuts=0, save_shape=False)
     cfg = Config(main_tether={"count": count}, aux_tether={"enabled": aux})
     return to_dataset(ts, obs, structure, cfg, {"status": "ok", "message": "synthetic"})
 
@@ -86,7 +88,7 @@ def test_figure_set_writes_one_png_per_figure_and_an_overview(run, tmp_path):
     assert names == BASE_FIGURES | {"overview"}  # no control effort, no deployment in this run
     for p in paths:
         assert p.parent == out and p.read_bytes()[:8] == PNG and p.stat().st_size > 1000
-    assert not list(out.glob(".*.tmp"))  # no temporary files left behind
+    assert not list(out.glob(".*.tmp*"))  # no temporary files left behind
 
 
 def test_figures_build_without_pyplot_or_a_gui_backend(run):

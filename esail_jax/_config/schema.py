@@ -228,6 +228,7 @@ _SCHEMA: dict[str, dict[str, Key]] = {
     "output": {
         "duration": _f(54000.0, "s", "Simulated time (15 h).", **_POS, structural=True),
         "save_interval": _f(60.0, "s", "Interval between saved samples.", **_POS, structural=True),
+        "save_shape": _b(False, "Whether to save every node's position at the saved times (main and aux tethers, cut ends; hub frame and inertial axes) for `esail plot --shape` and `esail animate`; `esail check` states their size.", structural=True),
         "progress": _b(True, "Whether to show a progress bar."),
         "checkpoint_interval": _f(None, "s", "Simulated time between checkpoints; unset: no checkpoints.", optional=True, **_POS),
     },

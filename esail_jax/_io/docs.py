@@ -147,7 +147,7 @@ def _coordinates():
     """Coordinate name -> (units, long_name) exactly as :func:`esail_jax._io.results.to_dataset` writes them."""
     from .results import to_dataset
 
-    structure = types.SimpleNamespace(count=1, aux_count=1, cuts=1)
+    structure = types.SimpleNamespace(count=1, aux_count=1, cuts=1, main_elements=1, aux_elements=1, save_shape=True)
     ds = to_dataset([0.0], {}, structure, C.Config(), {})
     return {name: (ds[name].attrs.get("units", "-"), ds[name].attrs.get("long_name", "")) for name in ds.coords}
 
@@ -155,6 +155,10 @@ def _coordinates():
 def _figures_of(var: str) -> str:
     """The ``esail plot`` figures (and the paper's) that draw ``var``."""
     from . import plot
+    from .variables import SHAPE
+
+    if var in SHAPE:
+        return "`esail plot --shape`, `esail animate`"
 
     names = []
     for name, spec in plot.FIGURES.items():

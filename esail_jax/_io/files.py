@@ -11,11 +11,13 @@ from pathlib import Path
 def write_atomically(path: str | os.PathLike, write: Callable[[str], None]) -> Path:
     """Write ``path`` through ``write(tmp)``, a temporary file beside it, then rename it onto ``path``.
 
-    On any failure (an exception, an interrupt) the temporary file is
-    removed and ``path`` is left as it was. Returns ``path`` as a Path.
+    The temporary name ends in ``path``'s own extension, for writers that
+    choose the format by it (Pillow, ffmpeg). On any failure (an exception,
+    an interrupt) the temporary file is removed and ``path`` is left as it
+    was. Returns ``path`` as a Path.
     """
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.absolute().parent)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=f".tmp{path.suffix}", dir=path.absolute().parent)
     os.close(fd)
     try:
         write(tmp)

@@ -21,6 +21,8 @@ Main entry points::
     fig = ep.figure("thrust", [ds0, ds30], labels=["0 deg", "30 deg"])
     fig = ep.overview(sweep_ds)
     fig = ep.spectrum(es.modes(cfg))                      # the linear modes (esail_jax._io.modes_plot)
+    fig = ep.shape(ds, 3600.0)                            # the sail in 3D (esail_jax._io.sail_view)
+    ep.animate(ds, "sail.gif")
 
 :data:`FIGURES` lists the figures (name -> title, panels); :data:`PANELS`
 the panels they are made of (each can be drawn into any grid cell with
@@ -44,13 +46,17 @@ from matplotlib.figure import Figure
 
 from .files import write_atomically
 from .modes_plot import campbell_diagram, mode_shape, spectrum, stability_figure
+from .sail_view import NoShapeError, animate, deflection_factor, save_shapes, shape
 from .variables import UNITS
 
 __all__ = [
     "FIGURES",
     "PANELS",
+    "NoShapeError",
     "RunFileError",
+    "animate",
     "available_figures",
+    "deflection_factor",
     "campbell_diagram",
     "mode_shape",
     "spectrum",
@@ -62,6 +68,8 @@ __all__ = [
     "overview",
     "runs_of",
     "save",
+    "save_shapes",
+    "shape",
 ]
 
 AXES = ("x", "y", "z")

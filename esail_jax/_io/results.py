@@ -24,8 +24,14 @@ def package_version():
 
 def coordinates(ts, structure) -> dict:
     """The coordinates of a run's Dataset (name -> (dim, values, attrs)): the saved times ``ts`` (s), tether
-    and aux indices, the axes and the constraint levels."""
-    return {
+    and aux indices, the axes and the constraint levels; with ``output.save_shape`` the node indices too."""
+    shape = {
+        "node": ("node", np.arange(structure.main_elements + 1), {"units": "1", "long_name": "main-tether node, 0 at the anchor"}),
+        "aux_node": ("aux_node", np.arange(structure.aux_elements + 1), {"units": "1", "long_name": "aux-tether node, 0 at remote unit i"}),
+        "end": ("end", ["inner", "outer"], {"long_name": "cut end: of the hub-side part (A), of the outer piece (B)"}),
+        "place": ("place", ["tether", "element", "outer_piece"], {"long_name": "what a cut severed"}),
+    } if structure.save_shape else {}
+    return shape | {
         "time": ("time", np.asarray(ts, float), {"units": "s", "long_name": "time since start"}),
         "tether": ("tether", np.arange(structure.count), {"units": "1", "long_name": "main tether index"}),
         "aux": ("aux", np.arange(structure.aux_count), {"units": "1", "long_name": "auxiliary tether index (RU i to RU i+1)"}),

@@ -4,6 +4,36 @@ Plain tables, importable without JAX (``esail plot`` and the result file
 writer read them); :func:`esail_jax._model.observables.observe` computes the values.
 """
 
+import math
+
+SHAPE = frozenset({"node_position_b", "node_position", "aux_node_position_b", "aux_node_position",
+                   "cut_end_position_b", "cut_end_position", "cut_place", "hub_frame", "sun_direction"})
+"""The variables saved only with ``output.save_shape`` (the aux ones with the ring, the cut ones with a cut)."""
+
+
+def saved(structure) -> list[str]:
+    """The names of the variables a run of ``structure`` saves, in :data:`DIMS` order."""
+    def kept(name):
+        if name not in SHAPE:
+            return True
+        if not structure.save_shape:
+            return False
+        return not ((name.startswith("aux_") and not structure.aux) or (name.startswith("cut_") and not structure.cuts))
+    return [name for name in DIMS if kept(name)]
+
+
+def sizes(structure) -> dict:
+    """The length of each dimension (besides ``time``) for a run of ``structure``."""
+    return {"axis": 3, "axis_inertial": 3, "tether": structure.count, "aux": structure.aux_count, "residual": 2,
+            "cut": structure.cuts, "node": structure.main_elements + 1, "aux_node": structure.aux_elements + 1,
+            "end": 2, "place": 3}
+
+
+def saved_floats(structure, names=None) -> int:
+    """Floats saved per saved time by a run of ``structure`` (of ``names`` only, if given)."""
+    size = sizes(structure)
+    return sum(math.prod(size[d] for d in DIMS[name]) for name in saved(structure) if names is None or name in names)
+
 DIMS = {
     "sun_distance": (),
     "sun_distance_increment": (),
@@ -44,6 +74,15 @@ DIMS = {
     "solar_wind_speed": (),
     "electron_density": (),
     "electron_temperature": (),
+    "node_position_b": ("tether", "node", "axis"),
+    "node_position": ("tether", "node", "axis_inertial"),
+    "aux_node_position_b": ("aux", "aux_node", "axis"),
+    "aux_node_position": ("aux", "aux_node", "axis_inertial"),
+    "cut_end_position_b": ("cut", "end", "axis"),
+    "cut_end_position": ("cut", "end", "axis_inertial"),
+    "cut_place": ("cut", "place"),
+    "hub_frame": ("axis_inertial", "axis"),
+    "sun_direction": ("axis_inertial",),
 }
 
 UNITS = {
@@ -86,6 +125,15 @@ UNITS = {
     "solar_wind_speed": "m/s",
     "electron_density": "m^-3",
     "electron_temperature": "eV",
+    "node_position_b": "m",
+    "node_position": "m",
+    "aux_node_position_b": "m",
+    "aux_node_position": "m",
+    "cut_end_position_b": "m",
+    "cut_end_position": "m",
+    "cut_place": "1",
+    "hub_frame": "1",
+    "sun_direction": "1",
 }
 
 DESCRIPTIONS = {
@@ -128,4 +176,13 @@ DESCRIPTIONS = {
     "solar_wind_speed": "solar wind speed at the hub",
     "electron_density": "solar wind electron density at the hub",
     "electron_temperature": "solar wind electron temperature at the hub",
+    "node_position_b": "main-tether node positions relative to the hub's centre of mass, hub frame (node 0 the anchor, the last the remote unit); with output.save_shape",
+    "node_position": "main-tether node positions relative to the hub's centre of mass, along the inertial axes; with output.save_shape",
+    "aux_node_position_b": "aux-tether node positions relative to the hub's centre of mass, hub frame (node 0 at remote unit i, the last at unit i+1); with output.save_shape and the ring",
+    "aux_node_position": "aux-tether node positions relative to the hub's centre of mass, along the inertial axes; with output.save_shape and the ring",
+    "cut_end_position_b": "the cut ends (inner: the hub-side part's, outer: the outer piece's) relative to the hub's centre of mass, hub frame; with output.save_shape and a cut",
+    "cut_end_position": "the cut ends relative to the hub's centre of mass, along the inertial axes; with output.save_shape and a cut",
+    "cut_place": "the severed tether, the severed element (from the hub) and 1 where an outer piece exists; -1, -1, 0 before the cut; with output.save_shape and a cut",
+    "hub_frame": "the hub's body axes (columns Xb, Yb, Zb) along the inertial axes; Xb is the hub's spin axis; with output.save_shape",
+    "sun_direction": "unit vector from the hub towards the Sun, along the inertial axes; with output.save_shape",
 }

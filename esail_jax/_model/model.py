@@ -53,6 +53,7 @@ def structure_from_config(cfg, voltage_law=None) -> Structure:
         wind_model=cfg.environment.wind_model,
         voltage_law=cfg.voltage_control.mode if voltage_law is None else voltage_law,
         faults=tuple(f.kind for f in cfg.fault),
+        save_shape=bool(cfg.output.save_shape),
     )
 
 

@@ -143,6 +143,38 @@ def _point_mask(system):
     return jnp.ones(system.structure.n_points).at[2:4].set(0.0)
 
 
+def _in_both_frames(x, cm, a):
+    """Points ``x`` (3, ...) relative to the hub CM ``cm`` (3,): hub-frame and inertial components (..., 3), m."""
+    inertial = jnp.moveaxis(x - cm.reshape((3,) + (1,) * (x.ndim - 1)), 0, -1)
+    return inertial @ a, inertial
+
+
+def shape(ev, system, a, sun_dir):
+    """The sail's shape: every node's position (m) relative to the hub CM, in the hub frame (``*_b``) and
+    along the inertial axes; the hub frame ``a`` (3, 3) (columns: the body axes); the Sun's direction (3,).
+
+    Main chains ``node_position*`` (m, Ne+1, 3), aux chains ``aux_node_position*`` (m, Na+1, 3) with the
+    ring, the cut ends ``cut_end_position*`` (c, 2, 3) and ``cut_place`` (c, 3): the severed tether and
+    element and whether an outer piece exists (``B`` in use), each -1, -1, 0 before the cut.
+    """
+    s, cm = system.structure, ev.hub[:, 0]
+    out = {}
+    out["node_position_b"], out["node_position"] = _in_both_frames(ev.main, cm, a)
+    if s.aux:
+        out["aux_node_position_b"], out["aux_node_position"] = _in_both_frames(ev.aux, cm, a)
+    if s.cuts:
+        out["cut_end_position_b"], out["cut_end_position"] = _in_both_frames(ev.cut, cm, a)
+        hit = system.faults.hit  # (c, m, Ne): the severed element, 0 before the cut
+        on = jnp.sum(hit, axis=(1, 2))
+        tether = jnp.einsum("cte,t->c", hit, jnp.arange(s.count, dtype=jnp.float64))
+        element = jnp.einsum("cte,e->c", hit, jnp.arange(s.main_elements, dtype=jnp.float64))
+        out["cut_place"] = jnp.stack([jnp.where(on > 0, tether, -1.0), jnp.where(on > 0, element, -1.0),
+                                      system.faults.inside * on], axis=1)
+    out["hub_frame"] = a
+    out["sun_direction"] = -sun_dir
+    return out
+
+
 @jax.jit
 def observe(t, state, system):
     """All observables at time ``t`` (s) for ``state``: a dict of arrays (see :data:`esail_jax._io.variables.DIMS`)."""
@@ -186,6 +218,7 @@ def observe(t, state, system):
     ph, phd = ev.hub, ev.hub_rate
     ru = ev.main[:, :, -1] - cm[:, None]
     spin_dir = unit(jnp.cross(n[:, None], ru, axis=0))
+    shapes = shape(ev, system, a, sun_dir) if system.structure.save_shape else {}
     return {
         "sun_distance": dist,
         "sun_distance_increment": increment,
@@ -231,4 +264,4 @@ def observe(t, state, system):
         "solar_wind_speed": ev.plasma[0],
         "electron_density": ev.plasma[1],
         "electron_temperature": ev.plasma[2],
-    }
+    } | shapes

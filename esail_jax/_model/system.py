@@ -55,6 +55,7 @@ class Structure:
     wind_model: str = _default("environment.wind_model")
     voltage_law: object = _default("voltage_control.mode")  # a mode name, or a callable (esail_jax._model.voltage)
     faults: tuple = ()  # the kind of each [[fault]], in order (config.FAULT_KINDS)
+    save_shape: bool = _default("output.save_shape")  # whether observe reports every node's position
 
     @property
     def aux_count(self):

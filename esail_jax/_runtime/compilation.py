@@ -19,6 +19,14 @@ run-time input checks into NaNs); nor do sweeps run without signal
 handling. ``esail sweep`` and tuning ask the host from inside their solves
 whether to stop, so they compile in every process.
 
+XLA:CPU's newer fusion emitters and its expensive LLVM passes roughly double
+the compile of a solve here and make its steps no faster:
+:func:`configure_codegen` turns both off through ``XLA_FLAGS`` for the
+jaxlib versions measured (:data:`CODEGEN_JAXLIB`), unless the user's
+``XLA_FLAGS`` already sets either, or ``ESAIL_JAX_CODEGEN=default`` asks for
+XLA's own choice (docs/performance.md). Like the cache, it takes effect
+only if set before the process first compiles.
+
 Before JAX can look an executable up it must trace and lower the function
 (~3 s each for the paper's start and solve), which is most of a cached
 start. :func:`stored` keeps a function's lowered program (StableHLO, by
@@ -44,8 +52,8 @@ from pathlib import Path
 import equinox as eqx
 import jax
 
-__all__ = ["CompileClock", "MAX_BYTES", "STORE_FILES", "cache_directory", "chosen_directory", "code_version",
-           "configure_cache", "store_directory", "stored"]
+__all__ = ["CODEGEN_FLAGS", "CompileClock", "MAX_BYTES", "STORE_FILES", "cache_directory", "chosen_directory",
+           "code_version", "codegen_flags", "configure_cache", "configure_codegen", "store_directory", "stored"]
 
 log = logging.getLogger(__name__)
 
@@ -80,6 +88,40 @@ def configure_cache() -> str | None:
     if jax.config.jax_compilation_cache_max_size == -1:
         jax.config.update("jax_compilation_cache_max_size", MAX_BYTES)  # also makes writes take a file lock
     return path
+
+
+CODEGEN_FLAGS = ("--xla_cpu_use_fusion_emitters=false", "--xla_llvm_disable_expensive_passes=true")
+"""XLA flags that halve a solve's compile on CPU (measured: the paper's sail, first run 48 -> 27 s,
+a 4 x 2 sail 27 -> 18 s) and leave its step time as it is or shorter (1.35 -> 0.92 s for 1 200 s)."""
+
+CODEGEN_JAXLIB = ((0, 10), (0, 11))
+"""The jaxlib versions (from, to: major, minor) whose XLA has :data:`CODEGEN_FLAGS` and where they
+were measured; XLA aborts on an unknown flag, so other versions get XLA's defaults."""
+
+CODEGEN_ENVIRONMENT = "ESAIL_JAX_CODEGEN"
+
+
+def codegen_flags(xla_flags: str, setting: str | None, jaxlib_version: str) -> str:
+    """``XLA_FLAGS`` with :data:`CODEGEN_FLAGS` appended, or ``xla_flags`` as it is where the user set
+    either flag, ``ESAIL_JAX_CODEGEN`` (``setting``) is ``default``, or jaxlib is not in :data:`CODEGEN_JAXLIB`."""
+    try:
+        version = tuple(int(part) for part in jaxlib_version.split(".")[:2])
+    except ValueError:
+        return xla_flags
+    low, high = CODEGEN_JAXLIB
+    names = [flag.split("=")[0] for flag in CODEGEN_FLAGS]
+    if (setting or "").strip().lower() == "default" or not low <= version < high or any(n in xla_flags for n in names):
+        return xla_flags
+    return " ".join([xla_flags.strip(), *CODEGEN_FLAGS]).strip()
+
+
+def configure_codegen() -> str:
+    """Set ``XLA_FLAGS`` as :func:`codegen_flags` says (before the backend starts, or it has no effect); return it."""
+    flags = codegen_flags(os.environ.get("XLA_FLAGS", ""), os.environ.get(CODEGEN_ENVIRONMENT),
+                          metadata.version("jaxlib"))
+    if flags:
+        os.environ["XLA_FLAGS"] = flags
+    return flags
 
 
 def cache_directory() -> str | None:

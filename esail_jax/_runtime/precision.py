@@ -8,7 +8,8 @@ on ``jax_enable_x64`` once, here; the entry points (:func:`esail_jax._drivers.si
 :func:`esail_jax._drivers.gradients.observables_fn`) call :func:`require` so that a
 caller who turned it off again gets a clear error instead of float32 results.
 The same import turns on the persistent compilation cache
-(:func:`esail_jax._runtime.compilation.configure_cache`), before anything compiles.
+(:func:`esail_jax._runtime.compilation.configure_cache`) and sets XLA's CPU code
+generation (:func:`esail_jax._runtime.compilation.configure_codegen`), before anything compiles.
 """
 
 import jax
@@ -18,6 +19,7 @@ import numpy as np
 from . import compilation
 
 jax.config.update("jax_enable_x64", True)
+compilation.configure_codegen()
 compilation.configure_cache()
 
 

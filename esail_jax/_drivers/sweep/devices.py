@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import functools
-import math
 import os
 
 import jax
 import numpy as np
 
-from ..._io.variables import DIMS
+from ..._io.variables import saved_floats
 from ...config import ConfigError
 from .block import block, block_starts, solve_block
 from .plan import take
@@ -125,16 +124,10 @@ def run_chunk(structure, options, mode, params, controls, ts, chunk_size):
     return jax.tree.map(lambda *xs: np.concatenate(xs), *pieces)
 
 
-def _obs_floats(structure) -> int:
-    size = {"axis": 3, "axis_inertial": 3, "tether": structure.count, "aux": structure.aux_count, "residual": 2,
-            "cut": structure.cuts}
-    return sum(math.prod(size[d] for d in dims) for dims in DIMS.values())
-
-
 def member_bytes(structure, n_times: int) -> int:
     """Estimated device memory of one member (bytes): saved observables, solver stages, mass matrices."""
     state = 2 * 3 * structure.n_points
-    return 8 * (2 * n_times * _obs_floats(structure) + 40 * state + 4 * structure.n_points**2)
+    return 8 * (2 * n_times * saved_floats(structure) + 40 * state + 4 * structure.n_points**2)
 
 
 def block_size(plan, chunk_size, memory_budget, n_devices) -> int:
