@@ -1,12 +1,16 @@
 """What starting and watching a run costs: the compile, the compilation cache, the segments.
 
-Two measurements of the same case (default: the paper's, 300 s simulated):
+Three measurements of the same case (default: the paper's, 300 s simulated):
 
 * **compile and cache** -- ``esail_jax._drivers.simulate`` in three fresh processes:
   the cache off, the cache empty (this compiles and writes it) and the
   cache filled by the previous one; each reports the run's
   ``attrs["compile_time"]`` (tracing, lowering and compiling, or loading)
   and the process's wall time;
+* **code generation** -- ``--codegen-repeats`` interleaved pairs of fresh processes, the
+  cache off, with XLA:CPU's defaults (``ESAIL_JAX_CODEGEN=default``) and with
+  esail_jax's flags (``compilation.CODEGEN_FLAGS``): the compile time and a
+  second, compiled run of the same case, medians;
 * **segments** -- in this process, after compile: a run as ``simulate``
   integrates it (segments of at most ``integrate.SEGMENT_STEPS`` steps,
   progress bar and signal handling between them) against one solve of the
@@ -15,7 +19,7 @@ Two measurements of the same case (default: the paper's, 300 s simulated):
 Written to ``results/bench_startup.txt`` (or ``--out``).
 
     python benchmarks/bench_startup.py
-    python benchmarks/bench_startup.py --duration 60 --repeats 3
+    python benchmarks/bench_startup.py --duration 60 --repeats 3 --codegen-repeats 3
 """
 
 import argparse
@@ -38,14 +42,20 @@ t0 = time.perf_counter()
 import esail_jax as es
 cfg = es.default_config().replace(**json.loads(sys.argv[1]))
 ds = es.simulate(cfg, progress=False)
-print(json.dumps({"compile": ds.attrs["compile_time"], "wall": time.perf_counter() - t0,
-                  "steps": ds.attrs["num_steps"]}))
+wall = time.perf_counter() - t0
+t1 = time.perf_counter()
+again = es.simulate(cfg, progress=False)
+print(json.dumps({"compile": ds.attrs["compile_time"], "wall": wall, "run": time.perf_counter() - t1,
+                  "steps": ds.attrs["num_steps"], "tension": float(again.tension_main[-1, 0])}))
 """
 
 
-def fresh_process(changes, cache):
-    """Run the case in a new Python process with ``ESAIL_JAX_CACHE=cache``: its compile time, wall time, steps."""
+def fresh_process(changes, cache, codegen=None):
+    """Run the case in a new Python process with ``ESAIL_JAX_CACHE=cache`` (and ``ESAIL_JAX_CODEGEN=codegen``):
+    its compile time, wall time, the compiled second run's time, steps."""
     env = {**os.environ, "ESAIL_JAX_CACHE": cache}
+    if codegen is not None:
+        env["ESAIL_JAX_CODEGEN"] = codegen
     out = subprocess.run([sys.executable, "-c", CHILD, json.dumps(changes)], env=env, check=True,
                          capture_output=True, text=True)
     return json.loads(out.stdout.strip().splitlines()[-1])
@@ -55,6 +65,7 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=300.0, help="simulated seconds (default 300)")
     parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--codegen-repeats", type=int, default=3, help="pairs of fresh processes (0: skip)")
     parser.add_argument("--method", help="solver.method (default: the config's default)")
     parser.add_argument("--out", default="results/bench_startup.txt")
     args = parser.parse_args()
@@ -66,9 +77,14 @@ def main():
         starts = [("cache off", fresh_process(changes, "off")),
                   ("cache empty", fresh_process(changes, cache)),
                   ("cache filled", fresh_process(changes, cache))]
+    codegen = {"XLA defaults": [], "esail_jax flags": []}
+    for _ in range(args.codegen_repeats):
+        codegen["XLA defaults"].append(fresh_process(changes, "off", "default"))
+        codegen["esail_jax flags"].append(fresh_process(changes, "off"))
 
     import esail_jax as es
     from esail_jax._solvers.integrate import SEGMENT_STEPS
+    from esail_jax._runtime.compilation import CODEGEN_FLAGS
     from esail_jax._model.model import model_from_config
     from esail_jax._drivers.simulate import simulate, solve, start
 
@@ -99,6 +115,14 @@ def main():
     ]
     for name, r in starts:
         lines.append(f"{name:<14} {r['compile']:>10.1f} {r['wall']:>15.1f} {r['steps']:>8d}")
+    if args.codegen_repeats:
+        lines += ["", f"code generation, cache off, {args.codegen_repeats} interleaved pairs of fresh processes "
+                  f"(medians; flags: {' '.join(CODEGEN_FLAGS)}):",
+                  f"{'setting':<16} {'compile s':>10} {'compiled run s':>15} {'steps':>8} {'root tension N':>16}"]
+        for name, rs in codegen.items():
+            lines.append(f"{name:<16} {statistics.median(r['compile'] for r in rs):>10.1f} "
+                         f"{statistics.median(r['run'] for r in rs):>15.2f} {rs[0]['steps']:>8d} "
+                         f"{rs[0]['tension']:>16.10f}")
     lines += [
         "",
         f"after compile, {args.repeats} interleaved repeats (segments of at most {SEGMENT_STEPS} steps, "

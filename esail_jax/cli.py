@@ -601,7 +601,7 @@ def build_parser() -> argparse.ArgumentParser:
                       help="--shape: the hub frame, the inertial axes, or both (default: both)")
     plot.add_argument("--exaggerate", type=float, metavar="K",
                       help="--shape: multiply the tethers' deflection from their straight line by K "
-                           "(default: a 1-2-5 factor showing the largest bow as 3%% of the span)")
+                           "(default: a 1-2-5 factor showing the largest bow as 10%% of the span)")
     plot.set_defaults(func=_cmd_plot)
 
     anim = sub.add_parser("animate", help="the sail's 3D view over a run, as a GIF or MP4")

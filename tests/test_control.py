@@ -203,6 +203,7 @@ def smooth_run(cfg, y0):
 # ---------------------------------------------------------------- hub-only law
 
 
+@pytest.mark.slow
 def test_total_inertia_matches_the_angular_momentum(spin_up):
     """J_total from the config equals H_x / w at t = 0 to 1e-10.
 
@@ -240,6 +241,7 @@ def test_the_start_is_the_spinning_equilibrium(cfg, windowed):
     np.testing.assert_allclose(obs["tension_main"][before], tension, rtol=1e-6)
 
 
+@pytest.mark.slow
 def test_hub_torque_changes_the_angular_momentum_by_its_integral(spin_up):
     """``dH_x/dt = tau_c`` with the control the only external torque.
 
@@ -258,6 +260,7 @@ def test_hub_torque_changes_the_angular_momentum_by_its_integral(spin_up):
     assert np.max(np.abs(change - integral)) < 2e-3 * change[-1]
 
 
+@pytest.mark.slow
 def test_hub_only_spin_up_follows_the_saturated_first_order_law(spin_up):
     """``J_total dw/dt = clip(kappa (w_des - w), +-tau_max)``: ramp, then exponential.
 
@@ -290,6 +293,7 @@ def test_hub_only_spin_up_follows_the_saturated_first_order_law(spin_up):
     assert abs(w_mean[-1] - W_DES) < 0.01 * gap  # 5.8 time constants after t_sat: e^-5.8 / 2 of the gap
 
 
+@pytest.mark.slow
 def test_hub_only_torque_obeys_the_law_at_every_save(spin_up):
     """Saved control torque = clip(kappa (w_des - w_c)) of the saved hub rate, to 1e-12."""
     c, _, obs = spin_up
@@ -446,6 +450,7 @@ def test_saturation_is_respected_at_every_saved_time_clip(windowed):
     np.testing.assert_allclose(f[on], np.repeat(expect[on, None], 4, axis=1), rtol=1e-12, atol=1e-16)
 
 
+@pytest.mark.slow
 def test_saturation_is_respected_at_every_saved_time_smooth(smooth_run):
     """tanh saturation: |tau_c| < tau_max, |F_i| < F_max strictly, and = limit tanh(kappa gap / limit)."""
     c, ts, obs = smooth_run

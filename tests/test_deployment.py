@@ -69,6 +69,7 @@ def _segment(segments, k):
     return jax.tree.map(lambda x: x[k], segments)
 
 
+@pytest.mark.slow
 def test_segments_and_lengths(model, run):
     structure, params, bounds, segments = model
     # start, insertion at 200 m (t = 105 s), end at 300 m (t = 205 s), zero-length padding
@@ -157,6 +158,7 @@ def test_hub_rows_and_constraint_solve_inside_a_segment(model, k):
     assert float(jnp.max(jnp.abs(sum(terms)))) < 1e-10 * size
 
 
+@pytest.mark.slow
 def test_a_deployment_at_speed_zero_stands():
     """Speed 0 (allowed when the initial and final lengths agree): the sail stands fully deployed.
 
@@ -173,6 +175,7 @@ def test_a_deployment_at_speed_zero_stands():
     assert np.max(np.linalg.norm(h - h[0], axis=1)) < 1e-6 * np.linalg.norm(h[0])
 
 
+@pytest.mark.slow
 def test_the_settled_sail_is_the_deployed_one():
     """After the reels stop the run integrates a standing System; it is the last segment's, exactly.
 
@@ -235,6 +238,7 @@ def test_node_insertion_moves_with_the_paid_out_tether(model):
     assert miss < 1e-3 * SPEED, miss
 
 
+@pytest.mark.slow
 def test_run_conserves_angular_momentum_and_spins_down(run):
     """Over the run (two reel-outs, one insertion): |dH| / |H| < 1e-6 and w_t J(L) = H.
 
@@ -333,6 +337,7 @@ def test_equilibrium_start_during_the_reel_out_is_paying_out(model, k):
     assert np.max(np.abs(growth[:, :root]), initial=0.0) == 0.0  # on the reel
 
 
+@pytest.mark.slow
 def test_paying_out_start_keeps_the_tethers_taut(run, paying_out):
     """From the paying-out equilibrium no element goes slack while the reels run; from the nominal length they do.
 
@@ -386,6 +391,7 @@ def test_spinning_sail_inertia_against_the_flat_budget(monkeypatch):
     assert ringed - 1.0 > 20.0 * (ratio - 1.0)
 
 
+@pytest.mark.slow
 def test_forward_derivative_through_a_reel_out_and_its_stop_matches_finite_differences():
     """d(hub spin at 8 s) / d(hub gain) through a reel-out, the reels' stop and the settled sail,
     forward mode, against central differences.

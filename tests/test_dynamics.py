@@ -91,6 +91,7 @@ def no_thrust_run():
     return run(cfg, 100.0)
 
 
+@pytest.mark.slow
 def test_no_thrust_type_ii_stays_steady(no_thrust_run):
     """Paper section 3.1 / docs/model.md 10.1: no thrust, Type II, alpha = 0.
 
@@ -147,12 +148,14 @@ def test_sun_distance_is_the_whole_sails_centre_of_mass():
     assert abs(float(side["sun_distance_increment"])) < 1e-12
 
 
+@pytest.mark.slow
 def test_constraints_hold_to_the_papers_tolerance(no_thrust_run):
     """docs/model.md 10.2: |Phi| and |Phi_q q'| stay below 1e-10 over the run."""
     obs, *_ = no_thrust_run
     assert obs["constraint_residual"].max() <= 1e-10
 
 
+@pytest.mark.slow
 def test_energy_and_angular_momentum_are_conserved(no_thrust_run):
     """docs/model.md 10.2: no thrust, no control: energy and angular momentum conserved.
 
@@ -195,6 +198,7 @@ def _spinning_tether_config(**overrides):
     return small_config(**base)
 
 
+@pytest.mark.slow
 def test_steady_root_tension_of_a_spinning_tether_with_tip_mass():
     """docs/model.md 10.6: root tension w^2 [m_ru (r+L) + rho ((r+L)^2 - r^2)/2].
 
@@ -210,6 +214,7 @@ def test_steady_root_tension_of_a_spinning_tether_with_tip_mass():
     np.testing.assert_allclose(obs["tension_main"], expected, rtol=1e-3)
 
 
+@pytest.mark.slow
 def test_in_plane_libration_frequency():
     """docs/model.md 10.6: small in-plane libration at w sqrt(r/L) for a tether on a hub of radius r.
 
@@ -254,6 +259,7 @@ def _write_config(path, cfg):
     return str(path)
 
 
+@pytest.mark.slow
 def test_cli_run_writes_a_complete_netcdf(tmp_path, capsys):
     """``esail run`` writes every observable with units and the resolved config; exit 0."""
     import xarray as xr
@@ -272,6 +278,7 @@ def test_cli_run_writes_a_complete_netcdf(tmp_path, capsys):
     assert ds.attrs["status"] == "ok"
 
 
+@pytest.mark.slow
 def test_max_steps_keeps_the_computed_part_and_exits_1(tmp_path, capsys):
     """A run stopped by solver.max_steps writes the saved times it reached and exits with 1."""
     import xarray as xr

@@ -62,6 +62,7 @@ def free_runs():
     return {f: es.simulate(cut_sail(f)) for f in (0.3, 1.0)}, es.simulate(intact)
 
 
+@pytest.mark.slow
 def test_conserved_through_the_cut(free_runs):
     """With nothing outside acting, the run conserves what the cut did not change: momentum to 1e-12 of the
     sail's, angular momentum to 1e-12 relative and energy to 1e-10 (ten times the integrator's 1e-11; the
@@ -83,6 +84,7 @@ def _structure_params(ds):
     return model.structure, model.params
 
 
+@pytest.mark.slow
 def test_before_the_cut_the_run_is_the_intact_one(free_runs):
     """The cut's ends are dormant until the cut: up to it the run is the intact sail's, to 1e-8 of each
     series' scale (the same method and tolerance; the resting ends change the error norm's mean, so the
@@ -95,6 +97,7 @@ def test_before_the_cut_the_run_is_the_intact_one(free_runs):
             assert np.max(np.abs(a - b)) <= 1e-8 * max(np.max(np.abs(b)), 1e-300), name
 
 
+@pytest.mark.slow
 def test_the_cut_tension_is_released(free_runs):
     """The inner part's severed element ends free and the outer piece starts with the strain the element
     had: right after the cut the outer piece's tension is the element's before it (the same strain)."""
@@ -107,6 +110,7 @@ def test_the_cut_tension_is_released(free_runs):
     assert np.all(cut_runs[1.0].tension_cut.values == 0.0)  # a cut at a node has no outer piece
 
 
+@pytest.mark.slow
 def test_without_the_ring_the_outer_part_is_a_free_body():
     """No ring: after the cut, the outer part (the tether beyond the cut, its remote unit) has no force
     from outside, so its momentum and its angular momentum about a fixed point stay what they were at
@@ -132,6 +136,7 @@ def test_without_the_ring_the_outer_part_is_a_free_body():
     assert ru[1] > 1.2 * ru[0]  # ~4 m/s tangential for 150 s: it leaves
 
 
+@pytest.mark.slow
 def test_with_the_ring_the_remote_unit_stays(free_runs):
     """With the ring the cut tether's remote unit stays in the sail: the spin rate (every unit counted)
     stays within 5 % of its value before the cut, and the cut unit's coning angle stays within 0.1 rad."""
@@ -154,6 +159,7 @@ def thruster_sail(**overrides):
     return es.default_config().replace(**{**THRUSTERS, **overrides}).replace(fault=faults)
 
 
+@pytest.mark.slow
 def test_stuck_thruster_and_lost_voltage_budgets():
     """From its time the stuck thruster pushes at the force it had then (exactly) while the others follow
     the law; from its time the lost tether has 0 V and, at sail angle 0 where every tether sees the wind
@@ -185,6 +191,7 @@ def test_stuck_thruster_and_lost_voltage_budgets():
     assert abs(float(stuck["control_force"][2]) + 0.0012) <= 1e-15
 
 
+@pytest.mark.slow
 def test_a_resumed_run_keeps_the_frozen_force(tmp_path):
     """Stopped after the thruster stuck and resumed from its checkpoint, the run is the uninterrupted one
     (the frozen force travels in the checkpoint): control forces equal to 1e-12 N."""
@@ -197,6 +204,7 @@ def test_a_resumed_run_keeps_the_frozen_force(tmp_path):
     assert np.max(np.abs(resumed.control_force.values - whole.control_force.values)) <= 1e-12
 
 
+@pytest.mark.slow
 def test_sweep_over_the_cut_time_is_each_run():
     """A sweep over the cut's time (mode='independent', one compile) gives each member's single run, to
     1e-9 of the series' scale; mode='shared' is refused with the reason."""
@@ -210,6 +218,7 @@ def test_sweep_over_the_cut_time_is_each_run():
         es.sweep(cfg, {"fault.0.time": [50.0, 100.0]})
 
 
+@pytest.mark.slow
 def test_gradient_through_a_faulted_run():
     """Forward-mode sensitivity of the spin rate after a lost voltage and a stuck thruster, with respect
     to the remote-unit force gain, against central differences (1e-5 relative: fixed steps, smooth laws)."""

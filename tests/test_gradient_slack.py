@@ -79,6 +79,7 @@ def derivatives(start):
     return ad, fd, int(count[0]), float(first[0]), f.structure
 
 
+@pytest.mark.slow
 def test_from_the_equilibrium_no_crossing_and_the_derivatives_are_right():
     ad, fd, count, first, structure = derivatives("equilibrium")
     assert count == 0 and first == np.inf
@@ -88,6 +89,7 @@ def test_from_the_equilibrium_no_crossing_and_the_derivatives_are_right():
         warn_slack(structure, count, first)  # nothing to say
 
 
+@pytest.mark.slow
 def test_from_the_unstretched_start_crossings_are_counted_and_warned_about():
     ad, fd, count, first, structure = derivatives("unstretched")
     assert count > 0

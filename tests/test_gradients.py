@@ -109,20 +109,24 @@ def _check_column(setup, jac, k):
 
 
 @pytest.mark.parametrize("k", range(len(WRT)), ids=WRT)
+@pytest.mark.slow
 def test_reverse_matches_finite_differences(setup, k):
     _check_column(setup, setup["j_rev"], k)
 
 
 @pytest.mark.parametrize("k", range(len(WRT)), ids=WRT)
+@pytest.mark.slow
 def test_forward_matches_finite_differences(setup, k):
     _check_column(setup, setup["j_fwd"], k)
 
 
+@pytest.mark.slow
 def test_forward_equals_reverse(setup):
     a, b = _scaled(setup, setup["j_fwd"]), _scaled(setup, setup["j_rev"])
     np.testing.assert_allclose(a, b, rtol=1e-8, atol=1e-10 * np.abs(b).max())
 
 
+@pytest.mark.slow
 def test_vmap_grad_equals_grad_vmap(setup):
     """grad(sum_i s(v_i)) over a batch == vmap(grad s), s = w . readout (w: 1/|obs0|)."""
     f, batch = setup["f_rev"], setup["batch"]
@@ -135,6 +139,7 @@ def test_vmap_grad_equals_grad_vmap(setup):
     assert not np.allclose(g[0], g[1])  # the two parameter sets really differ
 
 
+@pytest.mark.slow
 def test_one_compile_serves_all_values(setup):
     """New values, and a config differing only in continuous values, reuse the compile."""
     other = observables_fn(
@@ -147,6 +152,7 @@ def test_one_compile_serves_all_values(setup):
     assert not np.allclose(np.asarray(prim)[0], setup["base"])
 
 
+@pytest.mark.slow
 def test_config_key_chain_rule(setup):
     """Degrees -> radians, and the aux chord follows the main-tether length."""
     f, v0 = setup["f_rev"], setup["v0"]
@@ -172,6 +178,7 @@ def test_config_key_chain_rule(setup):
     assert list(one.to_dict()) == list(WRT)
 
 
+@pytest.mark.slow
 def test_slack_prone_gradient_has_no_nan():
     """Hard tension, unstretched start: elements go slack, the gradient stays finite."""
     cfg = tiny_config(**{"solver.tension_model": "hard", "control.saturation": "clip"})
@@ -190,6 +197,7 @@ def test_slack_prone_gradient_has_no_nan():
     assert any(float(grad[k]) != 0.0 for k in keys)
 
 
+@pytest.mark.slow
 def test_sensitivity_cli_json_matches_forward_mode(setup, capsys):
     """Same observables, time and keys as the fixture: the CLI reuses its compile."""
     argv = ["sensitivity", "-", "--of", ",".join(OF), "--at", "2", "--wrt", ",".join(WRT), "--mode", "forward",

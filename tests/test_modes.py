@@ -126,6 +126,7 @@ def test_no_constraint_modes_and_no_dependence_on_the_stabilization(small_modes)
                                atol=1e-9 * scale)
 
 
+@pytest.mark.slow
 def test_a_run_started_along_the_bounce_rings_at_its_frequency(small_modes):
     # 0.05 m along the collective bounce: every tether's root tension oscillates at the mode's
     # frequency (a least-squares sine fit over 20 periods; tolerance 1e-3, the amplitude's
@@ -146,6 +147,7 @@ def test_a_run_started_along_the_bounce_rings_at_its_frequency(small_modes):
     assert spread < 1e-3 * np.ptp(tension[:, 0])
 
 
+@pytest.mark.slow
 def test_floquet_about_the_equilibrium_agrees_with_the_eigenvalues():
     # about a state at rest the monodromy is exp(A T): its fastest growth is the largest real part
     # of the eigenvalues, the solar tide's sqrt(3) n-like instability of the sail's CM (2.8e-7 1/s),
@@ -163,6 +165,7 @@ def bounce_floquet():
     return cfg, es.floquet(cfg, excite=("remote-unit bounce", 4.0))
 
 
+@pytest.mark.slow
 def test_hub_tilt_growth_from_floquet_matches_a_run(bounce_floquet):
     # the sail ringing in its collective bounce at 4 m (a third of the tips' stretch) pumps the hub
     # tilt near twice its frequency (Mathieu); the run's tilt rate grows from the orbital rate's
@@ -186,6 +189,7 @@ def test_hub_tilt_growth_from_floquet_matches_a_run(bounce_floquet):
     assert measured == pytest.approx(rate, rel=0.1)
 
 
+@pytest.mark.slow
 def test_a_heavy_hub_is_stable_where_the_paper_hub_is_not(bounce_floquet):
     # a hub 100 times heavier moves its tilt (~1/sqrt(m)) far below half the bounce: no growth
     cfg, fl = bounce_floquet
@@ -194,6 +198,7 @@ def test_a_heavy_hub_is_stable_where_the_paper_hub_is_not(bounce_floquet):
     assert float(tilt.growth_rate.max()) < 1e-2 * float(fl.where(fl.label == "hub tilt", drop=True).growth_rate[0])
 
 
+@pytest.mark.slow
 def test_frequency_derivatives_match_finite_differences():
     # central differences with steps 1e-3 (hub mass) and 1e-4 (remote-unit mass) relative: truncation
     # ~1e-7, round-off of the frequencies ~1e-12 / step; tolerance 1e-5 relative
@@ -270,6 +275,7 @@ def test_the_modes_figures_draw(small_modes, tmp_path):
         assert path.stat().st_size > 10_000, name  # a drawn figure, not a blank canvas
 
 
+@pytest.mark.slow
 def test_a_stability_map_over_hub_mass_finds_the_heavy_hub_stable():
     # the map's hub-tilt growth per point: the paper's hub (1000 kg) ringing at 4 m grows (the
     # Floquet test above), a 100x heavier one does not; threshold 1e-3 1/s (an e-folding of 17 min)

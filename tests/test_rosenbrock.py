@@ -250,6 +250,7 @@ def thrust_runs():
 
 
 @pytest.mark.parametrize("method", ["ros34pw2", "rk4"])
+@pytest.mark.slow
 def test_thrust_case_matches_the_explicit_reference(thrust_runs, method):
     """The accuracy contract, reduced sail: spin rates, coning, nutation, root tensions and thrust
     within 1e-3 of each series' swing of the Dopri8 reference at rtol 1e-10.
@@ -269,6 +270,7 @@ def test_thrust_case_matches_the_explicit_reference(thrust_runs, method):
 
 
 @pytest.mark.parametrize("method, energy_bound, momentum_bound", [("ros34pw2", 1e-5, 1e-5), ("rk4", 1e-9, 1e-12)])
+@pytest.mark.slow
 def test_free_flight_conserves_and_keeps_the_constraints(method, energy_bound, momentum_bound):
     """No thrust, gravity or control, rtol 1e-7 from the spinning equilibrium, 120 s.
 
@@ -288,6 +290,7 @@ def test_free_flight_conserves_and_keeps_the_constraints(method, energy_bound, m
 
 
 @pytest.mark.parametrize("method, dt", [("ros34pw2", 0.5), ("rk4", 0.05)])
+@pytest.mark.slow
 def test_forward_mode_derivative_matches_finite_differences(method, dt):
     """Forward-mode derivatives through fixed ROS34PW2 steps of 0.5 s or RK4 steps of 0.05 s (the tiny gradient sail,
     smooth switches, hub + remote control towards 0.0041 rad/s, 20 s) against central
@@ -321,6 +324,7 @@ def test_forward_mode_derivative_matches_finite_differences(method, dt):
         assert np.linalg.norm(ad - fd) <= 1e-5 * np.linalg.norm(fd), (key, ad, fd)
 
 
+@pytest.mark.slow
 def test_shared_sweep_matches_single_runs():
     """A ``shared``-step sweep integrates its members with the same W-method: two members
     against their own runs, to the tolerance (1e-7 relative: shared steps differ)."""

@@ -51,6 +51,7 @@ def free_file(free_run, tmp_path_factory):
     return path
 
 
+@pytest.mark.slow
 def test_the_equilibrium_is_at_rest_in_the_hub_frame_and_turns_at_the_spin_rate(free_run):
     ds = free_run
     xb, x, a = ds.node_position_b.values, ds.node_position.values, ds.hub_frame.values
@@ -81,6 +82,7 @@ def test_the_equilibrium_is_at_rest_in_the_hub_frame_and_turns_at_the_spin_rate(
     assert ds.sail_angle.values[-1] > 1e-4
 
 
+@pytest.mark.slow
 def test_shapes_are_off_by_default_and_check_states_their_size(free_run, tmp_path, capsys):
     assert not es.default_config().output.save_shape
     config = tmp_path / "sail.toml"
@@ -99,6 +101,7 @@ def test_shapes_are_off_by_default_and_check_states_their_size(free_run, tmp_pat
     assert float(mb) == pytest.approx(8 * per_time * free_run.sizes["time"] / 1e6, rel=5e-3)
 
 
+@pytest.mark.slow
 def test_a_cut_is_drawn_as_two_parts_from_the_cut_ends(cut_run):
     ds = cut_run
     place = ds.cut_place.values[:, 0]
@@ -131,7 +134,9 @@ def test_deflection_is_multiplied_by_the_factor_and_the_factor_is_a_1_2_5_number
                      "node_position": (("time", "tether", "node", "axis_inertial"), line[None, None])},
                     coords={"time": [0.0]})
     factor = sail_view.deflection_factor(ds)
-    assert factor == 10.0  # 0.03 x 1000 m / 2 m = 15 -> 10
+    assert factor == 50.0  # 0.1 x 1000 m / 2 m = 50, a 1-2-5 number
+    ds2 = ds.assign(node_position_b=ds.node_position_b * [1.0, 1.0, 0.15])  # a bow of 0.3 m: 333 -> 200
+    assert sail_view.deflection_factor(ds2) == 200.0
     assert sail_view._frame_indices(901, 120)[-1] == 900 and len(sail_view._frame_indices(901, 120)) == 120
     assert sail_view._frame_indices(11, 120) == list(range(11))
 
@@ -141,6 +146,7 @@ def _not_blank(image):
     return pixels.std() > 5.0 and (pixels < 128).mean() > 0.005  # some dark ink on the white page
 
 
+@pytest.mark.slow
 def test_plot_shape_writes_both_frames_at_the_chosen_times(free_file, tmp_path, capsys):
     out = tmp_path / "figs"
     assert cli.main(["plot", str(free_file), "--shape", "--at", "0,300", "-o", str(out), "--dpi", "50"]) == 0
@@ -154,6 +160,7 @@ def test_plot_shape_writes_both_frames_at_the_chosen_times(free_file, tmp_path, 
     assert not list(out.glob(".*.tmp*"))
 
 
+@pytest.mark.slow
 def test_animate_writes_a_gif_with_one_frame_per_saved_time(free_file, tmp_path, capsys):
     out = tmp_path / "sail.gif"
     assert cli.main(["animate", str(free_file), "-o", str(out), "--dpi", "40", "--frames", "6"]) == 0
@@ -168,6 +175,7 @@ def test_animate_writes_a_gif_with_one_frame_per_saved_time(free_file, tmp_path,
     assert min(np.abs(p - q).sum() for p, q in zip(arrays, arrays[1:])) > 0
 
 
+@pytest.mark.slow
 def test_animate_writes_an_mp4_through_ffmpeg(free_file, tmp_path):
     if sail_view._ffmpeg() is None:
         pytest.skip("no ffmpeg (imageio-ffmpeg is in the test extras)")
@@ -177,6 +185,7 @@ def test_animate_writes_an_mp4_through_ffmpeg(free_file, tmp_path):
     assert head[4:8] == b"ftyp" and out.stat().st_size > 1000
 
 
+@pytest.mark.slow
 def test_bad_requests_get_clear_errors(free_file, tmp_path, capsys, monkeypatch):
     plain = tmp_path / "plain.nc"
     ds = xr.open_dataset(free_file).load()

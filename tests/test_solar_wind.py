@@ -139,6 +139,7 @@ def test_series_interpolation_is_exact_at_samples_and_monotone_between(tmp_path)
         assert np.all(np.abs(d[0] - d[1]) <= 1e-6 * typical), (t0, d)
 
 
+@pytest.mark.slow
 def test_a_constant_series_is_the_constant_wind(tmp_path):
     # a file repeating the config's values gives the same right-hand side as the constant model
     const = [(t, 400.0, 7.3, 12.0 / 8.617333262e-5) for t in (0.0, 0.5, 1.0, 1.5)]
@@ -177,6 +178,7 @@ READ = (("thrust_b", 0), ("thrust_b", 1), ("thrust_b", 2), ("hub_omega_b", 1), (
         ("voltage", 1), ("solar_wind_speed", None), ("electron_density", None))
 
 
+@pytest.mark.slow
 def test_gradients_of_voltage_gains_and_wind_parameters_match_finite_differences():
     cfg = tiny_gradient_sail(**GRAD)
     f = observables_fn(cfg, wrt=WRT, adjoint="forward")

@@ -138,6 +138,7 @@ def test_status_masking_per_member(cfg):
 # One compiled sweep
 
 
+@pytest.mark.slow
 def test_dataset_layout(result, cfg):
     ds = result
     assert ds.sizes["sweep"] == 6 and ds.sizes["time"] == 5
@@ -155,6 +156,7 @@ def test_dataset_layout(result, cfg):
     np.testing.assert_allclose(ds.hub_omega_b.isel(time=0, axis=0).values, [0.004, 0.006] * 3, rtol=1e-9)
 
 
+@pytest.mark.slow
 def test_member_matches_single_run(result, cfg):
     """Member 3 (20 deg, 0.006 rad/s) against es.simulate of the same config.
 
@@ -174,6 +176,7 @@ def test_member_matches_single_run(result, cfg):
     assert np.max(np.abs(other.hub_omega_b.values - single.hub_omega_b.values)) > 1e-4
 
 
+@pytest.mark.slow
 def test_results_depend_only_on_the_block(result, cfg):
     """Members 4, 5 (block 2, padded) swept alone give bitwise the same numbers: padding never leaks."""
     alone = es.sweep(cfg, {"attitude.sail_angle_deg": [40.0], "hub.spin_rate": [0.004, 0.006]},
@@ -182,6 +185,7 @@ def test_results_depend_only_on_the_block(result, cfg):
         np.testing.assert_array_equal(alone[name].values, result[name].values[4:], err_msg=name)
 
 
+@pytest.mark.slow
 def test_failed_member_does_not_lose_the_others(result, cfg):
     """A member whose tether stiffness is NaN (injected past validation) is frozen; the others finish."""
     plan = es.plan_sweep(cfg, {"attitude.sail_angle_deg": [0.0, 20.0, 40.0, 0.0]})
@@ -207,6 +211,7 @@ def test_failed_member_does_not_lose_the_others(result, cfg):
             assert np.max(np.abs(ds[name].values[i] - b)) <= tol * (np.max(np.abs(b)) + 1e-30), name
 
 
+@pytest.mark.slow
 def test_slack_member_is_reported_slack(result, cfg):
     """The single run's failure checks apply to every member: with no spin, thrust or gravity nothing
     stretches the tethers, so their tension stays exactly 0 (measured: 0 at every save but a 3e-14 N
@@ -225,6 +230,7 @@ def test_slack_member_is_reported_slack(result, cfg):
     assert np.all(ds.tension_main_max.values[[0, 2], 1:] > 1e-4)
 
 
+@pytest.mark.slow
 def test_netcdf_round_trip(result, tmp_path):
     path = tmp_path / "sweep.nc"
     es.write_dataset(result, path)
@@ -376,6 +382,7 @@ def test_cli_needs_vary_and_output(base_toml, tmp_path, capsys, no_compile):
     _user_error(capsys, main(["sweep", str(base_toml), "--vary", "hub.mass=1,2"]), "--output")
 
 
+@pytest.mark.slow
 def test_cli_sweep_writes_the_dataset(base_toml, tmp_path, capsys, result):
     """Same members and block shape as the module sweep; the file holds them, bitwise the module's
     (the CLI's solve is watched, so Ctrl-C stops it: the same steps plus a host report every 128)."""

@@ -41,6 +41,7 @@ def result(tiny):
     return tune(cfg, KEYS, objective="spin_rate", optimizer="adam", steps=STEPS, learning_rate=LR)
 
 
+@pytest.mark.slow
 def test_adam_steps_decrease_the_loss(result):
     h = result.history
     assert len(h) == STEPS + 1 and np.all(np.isfinite(h))
@@ -51,6 +52,7 @@ def test_adam_steps_decrease_the_loss(result):
     assert result.best_params == result.params  # monotone: the last iterate is the best
 
 
+@pytest.mark.slow
 def test_tuned_toml_round_trips(result, tiny):
     _, _, folder = tiny
     toml, hist = result.write(folder / "tuned.toml")
@@ -67,6 +69,7 @@ def test_tuned_toml_round_trips(result, tiny):
     np.testing.assert_array_equal(table[KEYS[0]], result.values[:, 0])
 
 
+@pytest.mark.slow
 def test_cli_tune_writes_the_same_result(result, tiny, capsys):
     _, path, folder = tiny
     out = folder / "cli_tuned.toml"

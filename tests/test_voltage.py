@@ -115,6 +115,7 @@ def test_sail_angle_law_inputs_and_modulation():
                                   rel=1e-6)
 
 
+@pytest.mark.slow
 def test_a_constant_voltage_law_reproduces_the_default():
     # the default (voltage_control.mode = 'constant') is the paper's code path, unchanged;
     # a callable returning main_tether.voltage for every tether takes the per-tether path:
@@ -154,6 +155,7 @@ def step_run():
     return run, run.angular_momentum.values, sun, sun_rate
 
 
+@pytest.mark.slow
 def test_commanded_sail_angle_step_is_tracked(step_run):
     run, h, sun, _ = step_run
     t = run.time.values
@@ -169,6 +171,7 @@ def test_commanded_sail_angle_step_is_tracked(step_run):
     assert np.max(np.abs(alpha[late] - 31.0)) < 0.45, alpha
 
 
+@pytest.mark.slow
 def test_turning_the_sail_keeps_the_angular_momentum_along_the_wind(step_run):
     # the thrust torque on a straight tether is perpendicular to the wind, so H.s changes only as
     # the Sun line s turns: d(H.s)/dt = H.ds/dt (the orbital Coriolis effect behind a held sail's

@@ -36,7 +36,7 @@ __all__ = ["FRAMES", "NoShapeError", "animate", "deflection_factor", "require_sh
 FRAMES = ("hub", "inertial")
 """The frames a view can be drawn in: the hub frame (co-rotating with the hub) or the inertial axes."""
 
-SHOWN_BOW = 0.03
+SHOWN_BOW = 0.1
 """The default deflection factor shows the largest bow as about this fraction of the longest chord."""
 
 _HOUR = 3600.0
@@ -166,7 +166,18 @@ def _draw_3d(ax, snap: _Snapshot, half: float, frame: str) -> None:
         axis.set_major_formatter(km)
         axis.set_label_text(f"{name} (km)")
     ax.set_box_aspect((1.0, 1.0, 1.0))
+    ax.view_init(*_view(snap.axis if frame == "inertial" else np.array([0.0, 0.0, 1.0])))
     ax.legend(loc="upper left", fontsize="small")
+
+
+def _view(axis: np.ndarray, tilt: float = 60.0) -> tuple[float, float]:
+    """Elevation and azimuth (deg) of a view ``tilt`` degrees from ``axis`` (3,), the spin plane seen obliquely."""
+    across = np.cross(axis, [0.0, 0.0, 1.0])
+    if np.linalg.norm(across) < 1e-6:
+        across = np.array([1.0, 0.0, 0.0])
+    across = np.cross(across / np.linalg.norm(across), axis)
+    d = np.cos(np.radians(tilt)) * axis + np.sin(np.radians(tilt)) * across / np.linalg.norm(across)
+    return float(np.degrees(np.arcsin(np.clip(d[2], -1.0, 1.0)))), float(np.degrees(np.arctan2(d[1], d[0])))
 
 
 def _draw_profile(ax, ds: xr.Dataset, i: int) -> None:
