@@ -9,8 +9,8 @@ Three measurements of the same case (default: the paper's, 300 s simulated):
   and the process's wall time;
 * **code generation** -- ``--codegen-repeats`` interleaved pairs of fresh processes, the
   cache off, with XLA:CPU's defaults (``ESAIL_JAX_CODEGEN=default``) and with
-  esail_jax's flags (``compilation.CODEGEN_FLAGS``): the compile time and a
-  second, compiled run of the same case, medians;
+  esail_jax's flags (``compilation.CODEGEN_FLAGS``): the compile time and the
+  fastest of three compiled runs of the same case, medians over the pairs;
 * **segments** -- in this process, after compile: a run as ``simulate``
   integrates it (segments of at most ``integrate.SEGMENT_STEPS`` steps,
   progress bar and signal handling between them) against one solve of the
@@ -43,9 +43,12 @@ import esail_jax as es
 cfg = es.default_config().replace(**json.loads(sys.argv[1]))
 ds = es.simulate(cfg, progress=False)
 wall = time.perf_counter() - t0
-t1 = time.perf_counter()
-again = es.simulate(cfg, progress=False)
-print(json.dumps({"compile": ds.attrs["compile_time"], "wall": wall, "run": time.perf_counter() - t1,
+runs = []
+for _ in range(3):
+    t1 = time.perf_counter()
+    again = es.simulate(cfg, progress=False)
+    runs.append(time.perf_counter() - t1)
+print(json.dumps({"compile": ds.attrs["compile_time"], "wall": wall, "run": min(runs),
                   "steps": ds.attrs["num_steps"], "tension": float(again.tension_main[-1, 0])}))
 """
 

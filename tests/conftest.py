@@ -57,3 +57,14 @@ def _bounded_memory():
         jax.clear_caches()
         gc.collect()
     yield
+
+
+def pytest_collection_modifyitems(config, items):
+    """Leave out the ``covered_by_slow`` tests when the slow tests run: a slow test of the same case asserts
+    what they do and more (the fast suite, ``-m "not slow"``, keeps them)."""
+    if "not slow" in (config.getoption("markexpr") or ""):
+        return
+    covered = [item for item in items if item.get_closest_marker("covered_by_slow")]
+    if covered:
+        config.hook.pytest_deselected(items=covered)
+        items[:] = [item for item in items if not item.get_closest_marker("covered_by_slow")]

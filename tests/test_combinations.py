@@ -109,9 +109,11 @@ def _finite(tree):
     return all(bool(jnp.all(jnp.isfinite(x))) for x in jax.tree.leaves(tree))
 
 
+@pytest.mark.covered_by_slow
 @pytest.mark.parametrize("case", CASES, ids=_label)
 def test_model_start_and_one_step(case, wind_file):
-    """Through model building, the start and one step: finite, the hub constraints held."""
+    """Through model building, the start and one step: finite, the hub constraints held (the fast suite's
+    check of each case; with the slow tests, test_short_run asserts it over a whole run instead)."""
     try:
         cfg = _config(case, wind_file)
     except ConfigError as err:  # a refusal names a key of the case
@@ -129,11 +131,16 @@ def test_model_start_and_one_step(case, wind_file):
 @pytest.mark.slow
 @pytest.mark.parametrize("case", CASES, ids=_label)
 def test_short_run(case, wind_file):
-    """The whole driver (segments, saves, failure checks, the Dataset) on every case: status ok."""
+    """The whole driver (segments, saves, failure checks, the Dataset) on every case: status ok, every saved
+    value finite, the hub constraints held to round-off at every save (what test_model_start_and_one_step
+    asserts after one step)."""
     try:
         cfg = _config(case, wind_file)
-    except ConfigError:
-        return  # covered above
+    except ConfigError as err:  # a refusal names a key of the case
+        assert any(key in str(err) for key in case), str(err)
+        return
     ds = es.simulate(cfg)
     assert ds.attrs["status"] == "ok", ds.attrs["message"]
-    assert ds.time.size == 3 and np.isfinite(ds.spin_rate.values).all()
+    assert ds.time.size == 3 and ds.attrs["num_steps"] >= 1
+    assert all(np.isfinite(ds[name].values).all() for name in ds.data_vars)
+    assert float(ds.constraint_residual.max()) < 1e-9

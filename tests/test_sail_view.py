@@ -8,6 +8,8 @@ animation's frame count.
 """
 
 import re
+import subprocess
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,6 +22,8 @@ from esail_jax._io import sail_view
 from esail_jax._io.results import write_dataset
 from esail_jax._io.variables import SHAPE, saved
 from esail_jax._model.model import structure_from_config
+
+REPO = Path(__file__).resolve().parents[1]
 
 FREE = {
     "main_tether.count": 4, "main_tether.length": 1000.0, "main_tether.elements": 4, "aux_tether.elements": 2,
@@ -207,3 +211,26 @@ def test_bad_requests_get_clear_errors(free_file, tmp_path, capsys, monkeypatch)
     assert cli.main(["animate", str(free_file), "-o", str(tmp_path / "a.mp4")]) == 2
     assert "MP4 needs ffmpeg" in capsys.readouterr().err
     assert not list(tmp_path.glob("a.*"))
+
+
+@pytest.mark.slow
+def test_the_readme_commands_draw_and_animate_the_papers_sail(tmp_path):
+    """README's two commands, as written (the example file from the repository): the paper's sail at
+    30 deg for an hour, its shape at 0 and 3600 s in both frames, and a GIF of its 61 saved times."""
+    readme = (REPO / "README.md").read_text(encoding="utf-8")
+    block = next(b for b in re.findall(r"```bash\n(.*?)```", readme, flags=re.S) if "esail animate" in b)
+    commands = [line for line in block.splitlines() if line.strip()]
+    assert len(commands) == 2
+    for command in commands:
+        done = subprocess.run(command.replace("examples/", f"{REPO}/examples/"), shell=True, cwd=tmp_path,
+                              capture_output=True, text=True, timeout=600)
+        assert done.returncode == 0, done.stderr
+    names = sorted(p.name for p in (tmp_path / "sail30_figures").iterdir())
+    assert names == ["shape_hub_0s.png", "shape_hub_3600s.png", "shape_inertial_0s.png", "shape_inertial_3600s.png"]
+    for name in names:
+        with Image.open(tmp_path / "sail30_figures" / name) as image:
+            assert image.size == (1440, 672) and _not_blank(image)  # 12 x 5.6 in at 120 dpi
+    with Image.open(tmp_path / "sail30.gif") as gif:
+        assert gif.size == (576, 576)  # 6.4 in at 90 dpi
+        frames = [frame.copy() for frame in ImageSequence.Iterator(gif)]
+    assert len(frames) == 61 and all(_not_blank(f) for f in frames)

@@ -6,34 +6,6 @@ writer read them); :func:`esail_jax._model.observables.observe` computes the val
 
 import math
 
-SHAPE = frozenset({"node_position_b", "node_position", "aux_node_position_b", "aux_node_position",
-                   "cut_end_position_b", "cut_end_position", "cut_place", "hub_frame", "sun_direction"})
-"""The variables saved only with ``output.save_shape`` (the aux ones with the ring, the cut ones with a cut)."""
-
-
-def saved(structure) -> list[str]:
-    """The names of the variables a run of ``structure`` saves, in :data:`DIMS` order."""
-    def kept(name):
-        if name not in SHAPE:
-            return True
-        if not structure.save_shape:
-            return False
-        return not ((name.startswith("aux_") and not structure.aux) or (name.startswith("cut_") and not structure.cuts))
-    return [name for name in DIMS if kept(name)]
-
-
-def sizes(structure) -> dict:
-    """The length of each dimension (besides ``time``) for a run of ``structure``."""
-    return {"axis": 3, "axis_inertial": 3, "tether": structure.count, "aux": structure.aux_count, "residual": 2,
-            "cut": structure.cuts, "node": structure.main_elements + 1, "aux_node": structure.aux_elements + 1,
-            "end": 2, "place": 3}
-
-
-def saved_floats(structure, names=None) -> int:
-    """Floats saved per saved time by a run of ``structure`` (of ``names`` only, if given)."""
-    size = sizes(structure)
-    return sum(math.prod(size[d] for d in DIMS[name]) for name in saved(structure) if names is None or name in names)
-
 DIMS = {
     "sun_distance": (),
     "sun_distance_increment": (),
@@ -186,3 +158,31 @@ DESCRIPTIONS = {
     "hub_frame": "the hub's body axes (columns Xb, Yb, Zb) along the inertial axes; Xb is the hub's spin axis; with output.save_shape",
     "sun_direction": "unit vector from the hub towards the Sun, along the inertial axes; with output.save_shape",
 }
+
+SHAPE = frozenset({"node_position_b", "node_position", "aux_node_position_b", "aux_node_position",
+                   "cut_end_position_b", "cut_end_position", "cut_place", "hub_frame", "sun_direction"})
+"""The variables saved only with ``output.save_shape`` (the aux ones with the ring, the cut ones with a cut)."""
+
+
+def saved(structure) -> list[str]:
+    """The names of the variables a run of ``structure`` saves, in :data:`DIMS` order."""
+    def kept(name):
+        if name not in SHAPE:
+            return True
+        if not structure.save_shape:
+            return False
+        return not ((name.startswith("aux_") and not structure.aux) or (name.startswith("cut_") and not structure.cuts))
+    return [name for name in DIMS if kept(name)]
+
+
+def sizes(structure) -> dict:
+    """The length of each dimension (besides ``time``) for a run of ``structure``."""
+    return {"axis": 3, "axis_inertial": 3, "tether": structure.count, "aux": structure.aux_count, "residual": 2,
+            "cut": structure.cuts, "node": structure.main_elements + 1, "aux_node": structure.aux_elements + 1,
+            "end": 2, "place": 3}
+
+
+def saved_floats(structure, names=None) -> int:
+    """Floats saved per saved time by a run of ``structure`` (of ``names`` only, if given)."""
+    size = sizes(structure)
+    return sum(math.prod(size[d] for d in DIMS[name]) for name in saved(structure) if names is None or name in names)
