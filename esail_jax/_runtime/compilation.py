@@ -19,8 +19,8 @@ run-time input checks into NaNs); nor do sweeps run without signal
 handling. ``esail sweep`` and tuning ask the host from inside their solves
 whether to stop, so they compile in every process.
 
-XLA:CPU's newer fusion emitters and its expensive LLVM passes roughly double
-the compile of a solve here and make its steps no faster:
+XLA:CPU's newer fusion emitters and its expensive LLVM passes add about half
+again to the compile of a solve here and make its steps no faster:
 :func:`configure_codegen` turns both off through ``XLA_FLAGS`` for the
 jaxlib versions measured (:data:`CODEGEN_JAXLIB`), unless the user's
 ``XLA_FLAGS`` already sets either, or ``ESAIL_JAX_CODEGEN=default`` asks for
@@ -91,8 +91,9 @@ def configure_cache() -> str | None:
 
 
 CODEGEN_FLAGS = ("--xla_cpu_use_fusion_emitters=false", "--xla_llvm_disable_expensive_passes=true")
-"""XLA flags that halve a solve's compile on CPU (measured: the paper's sail, first run 48 -> 27 s,
-a 4 x 2 sail 27 -> 18 s) and leave its step time as it is or shorter (1.35 -> 0.92 s for 1 200 s)."""
+"""XLA flags that shorten a solve's compile on CPU by about a third and leave its step time as it is
+(the paper's case, 1 200 s, medians of interleaved fresh processes: compile 30.8 -> 21.1 s, run 1.47 s
+either way; docs/performance.md)."""
 
 CODEGEN_JAXLIB = ((0, 10), (0, 11))
 """The jaxlib versions (from, to: major, minor) whose XLA has :data:`CODEGEN_FLAGS` and where they
