@@ -395,7 +395,7 @@ def _exaggeration(value: float | None) -> float | None:
 
 def _cmd_shape(args: argparse.Namespace) -> int:
     """``esail plot RUN.nc --shape``: the sail in 3D at the chosen times, as PNGs."""
-    from esail_jax._io import plot, sail_view
+    from esail_jax._io import sail_view
 
     if len(args.run_files) != 1:
         raise UsageError(f"--shape draws one run; {len(args.run_files)} run files given")
@@ -404,12 +404,20 @@ def _cmd_shape(args: argparse.Namespace) -> int:
     times = _parse_times("--at", args.at) if args.at else None
     ds = _load_shape_run(args.run_files[0])
     frames = sail_view.FRAMES if args.frame in (None, "both") else (args.frame,)
-    outdir = Path(args.output) if args.output else Path(f"{Path(args.run_files[0]).stem}_figures")
+    exaggeration = _exaggeration(args.exaggerate)
+    return _write_figures(args.output, args.run_files[0], lambda outdir: sail_view.save_shapes(
+        ds, outdir, times, frames=frames, exaggeration=exaggeration, dpi=args.dpi))
+
+
+def _write_figures(output: str | None, first_file: str, write) -> int:
+    """Call ``write(outdir)`` for ``-o`` (default ``RUN_figures/``, named after ``first_file``) and print the
+    paths it returns; a path that is not a directory, or an OSError, is a UsageError."""
+    outdir = Path(output) if output else Path(f"{Path(first_file).stem}_figures")
     if outdir.exists() and not outdir.is_dir():
         raise UsageError(f"cannot write figures to '{outdir}': it is not a directory")
     try:
-        written = plot.save_shapes(ds, outdir, times, frames=frames, exaggeration=_exaggeration(args.exaggerate),
-                                   dpi=args.dpi)
+        outdir.mkdir(parents=True, exist_ok=True)
+        written = write(outdir)
     except OSError as err:
         raise UsageError(f"cannot write figures to '{outdir}': {err.strerror or err}") from None
     for path in written:
@@ -425,8 +433,6 @@ def _cmd_animate(args: argparse.Namespace) -> int:
         if not value > 0:
             raise UsageError(f"{name} = {value}: must be > 0")
     out = Path(args.output)
-    if out.suffix.lower() not in (".gif", ".mp4"):
-        raise UsageError(f"-o {out}: the animation file must end in .gif or .mp4")
     ds = _load_shape_run(args.run_file)
     try:
         path = plot.animate(ds, out, frame=args.frame, frames=args.frames, fps=args.fps,
@@ -473,17 +479,8 @@ def _cmd_plot(args: argparse.Namespace) -> int:
     runs = plot.runs_of(runs, labels)
     if not any(ds.sizes.get("time", 0) for _, ds in runs):
         raise UsageError(f"nothing to plot: {', '.join(files)} has no saved times")
-    outdir = Path(args.output) if args.output else Path(f"{Path(files[0]).stem}_figures")
-    if outdir.exists() and not outdir.is_dir():
-        raise UsageError(f"cannot write figures to '{outdir}': it is not a directory")
-    try:
-        outdir.mkdir(parents=True, exist_ok=True)
-        written = plot.figure_set(runs, outdir, figures=wanted, dpi=args.dpi)
-    except OSError as err:
-        raise UsageError(f"cannot write figures to '{outdir}': {err.strerror or err}") from None
-    for path in written:
-        print(path)
-    return EXIT_OK
+    return _write_figures(args.output, files[0],
+                          lambda outdir: plot.figure_set(runs, outdir, figures=wanted, dpi=args.dpi))
 
 
 def _cmd_resume(args: argparse.Namespace) -> int:

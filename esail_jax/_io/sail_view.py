@@ -183,10 +183,11 @@ def _view(axis: np.ndarray, tilt: float = 60.0) -> tuple[float, float]:
 def _draw_profile(ax, ds: xr.Dataset, i: int) -> None:
     """Height along Xb (m) against distance from the hub's axis (km), every node, true to scale."""
     ax.cla()
-    for k, line in enumerate(_pieces(ds, i, "hub")[0]):
+    main, aux = _pieces(ds, i, "hub")
+    for k, line in enumerate(main):
         ax.plot(np.hypot(line[:, 1], line[:, 2]) / 1e3, line[:, 0], color="C0", lw=1.0, marker=".", ms=3,
                 label="main tethers" if k == 0 else None)
-    for k, line in enumerate(_pieces(ds, i, "hub")[1]):
+    for k, line in enumerate(aux):
         ax.plot(np.hypot(line[:, 1], line[:, 2]) / 1e3, line[:, 0], color="C2", lw=0.8,
                 label="aux ring" if k == 0 else None)
     ax.set_xlabel("distance from the hub's axis (km)")
