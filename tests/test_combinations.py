@@ -12,7 +12,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from allpairspy import AllPairs
 
 import esail_jax as es
 from esail_jax._solvers import integrate, rosenbrock
@@ -50,9 +49,26 @@ code) and 'auto', which runs dopri8 (a diffrax tableau, as are tsit5 and the oth
 the case pairs it with an unstretched start, a deployment or hub control, and rk4 elsewhere."""
 
 KEYS = tuple(SWITCHES)
-CASES = [dict(zip(KEYS, values)) for values in AllPairs([SWITCHES[k] for k in KEYS])]
-CASES.append({**CASES[0], "deployment.enabled": True, "aux_tether.enabled": False,
-              "initial.state": "equilibrium"})  # once an IndexError in the equilibrium start
+COVERING = (
+    ('consistent', True , 'lumped'    , 'constant' , True , True , True , 'none'      , 'clip'  , True , 'sail_angle', 'unstretched', 'auto'    , False, 'smooth', False),
+    ('consistent', True , 'consistent', 'synthetic', True , True , True , 'hub'       , 'smooth', True , 'sail_angle', 'unstretched', 'rk4'     , False, 'smooth', False),
+    ('lumped'    , False, 'consistent', 'series'   , False, True , False, 'hub'       , 'smooth', False, 'constant'  , 'equilibrium', 'auto'    , False, 'hard'  , False),
+    ('lumped'    , True , 'consistent', 'series'   , False, False, False, 'hub+remote', 'smooth', False, 'sail_angle', 'unstretched', 'rk4'     , False, 'smooth', False),
+    ('consistent', False, 'consistent', 'constant' , True , True , True , 'hub+remote', 'clip'  , False, 'constant'  , 'equilibrium', 'ros34pw2', False, 'smooth', False),
+    ('lumped'    , False, 'consistent', 'constant' , False, True , True , 'none'      , 'smooth', False, 'sail_angle', 'equilibrium', 'rk4'     , True , 'smooth', True),
+    ('consistent', False, 'consistent', 'series'   , True , False, True , 'none'      , 'clip'  , True , 'constant'  , 'unstretched', 'rk4'     , True , 'smooth', False),
+    ('lumped'    , False, 'lumped'    , 'constant' , True , False, False, 'hub'       , 'clip'  , True , 'sail_angle', 'unstretched', 'rk4'     , True , 'hard'  , False),
+    ('consistent', True , 'lumped'    , 'series'   , False, False, True , 'hub'       , 'smooth', True , 'sail_angle', 'unstretched', 'ros34pw2', False, 'hard'  , True),
+    ('consistent', True , 'lumped'    , 'synthetic', True , False, False, 'hub+remote', 'clip'  , True , 'constant'  , 'equilibrium', 'auto'    , True , 'hard'  , True),
+    ('lumped'    , False, 'lumped'    , 'synthetic', False, True , False, 'none'      , 'clip'  , False, 'constant'  , 'unstretched', 'ros34pw2', True , 'hard'  , False),
+)
+"""A pairwise covering array of the switches (columns in the order of :data:`SWITCHES`): 11 cases, found
+by a search that also kept the costly cases few. A deployment or a Rosenbrock-W solve compiles
+two to four times longer than another case, and every pair with a three-valued switch needs at
+least three rows of each, so there are three deployments, one of them a Rosenbrock-W one. One
+deployment starts from the equilibrium without the aux ring (the combination that once raised an
+IndexError in the equilibrium start)."""
+CASES = [dict(zip(KEYS, row)) for row in COVERING]
 
 
 def _label(case):
@@ -60,6 +76,7 @@ def _label(case):
 
 
 def test_the_cases_cover_every_pair():
+    assert all(case[key] in SWITCHES[key] for case in CASES for key in KEYS)
     for (a, b) in itertools.combinations(KEYS, 2):
         seen = {(c[a], c[b]) for c in CASES}
         assert seen == set(itertools.product(SWITCHES[a], SWITCHES[b])), (a, b)

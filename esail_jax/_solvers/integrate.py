@@ -327,7 +327,7 @@ def integrate(
     linearisation: rosenbrock.Linearisation | None = None,
     switches: Callable | None = None,
 ) -> Solution:
-    """One ``diffeqsolve`` from ``t0`` to ``t1`` (s), saving ``observe_fn(t, y, args)`` at ``ts``.
+    """One ``diffeqsolve`` from ``t0`` to ``t1`` (s), saving ``observe_fn(t, y, args)`` at ``ts`` (:func:`observe_saved`).
 
     Arguments:
         field: the vector field ``(t, y, args) -> dy/dt``.
@@ -359,7 +359,7 @@ def integrate(
         controller = diffrax.PIDController(rtol=controls.rtol, atol=controls.atol, jump_ts=jumps, **kw)
     else:
         controller = diffrax.ConstantStepSize()
-    saveat = diffrax.SaveAt(subs=[diffrax.SubSaveAt(ts=ts, fn=observe_fn), diffrax.SubSaveAt(t1=True)],
+    saveat = diffrax.SaveAt(subs=[diffrax.SubSaveAt(ts=ts), diffrax.SubSaveAt(t1=True)],
                             solver_state=switches is not None)
     solver = stepper(options.method, after, options.interruptible, switches)
     implicit = linearisation is not None and issubclass(solver, rosenbrock.RosenbrockW)
@@ -379,12 +379,34 @@ def integrate(
             adjoint=ADJOINTS[options.adjoint](),
             throw=False,
         )
-    obs, final = sol.ys
-    out = Solution(obs, jax.tree.map(lambda x: x[0], final), sol.ts[1][0], sol.result, sol.stats)
+    states, final = sol.ys
+    t_end = sol.ts[1][0]
+    obs = observe_saved(observe_fn, ts, states, t_end, y0, args)
+    out = Solution(obs, jax.tree.map(lambda x: x[0], final), t_end, sol.result, sol.stats)
     if switches is None:
         return out
     extra = sol.solver_state[1]
     return eqx.tree_at(lambda o: (o.crossings, o.first_crossing), out, (extra["crossings"], extra["first_crossing"]))
+
+
+def observe_saved(observe_fn, ts, states, t_end, fill, args):
+    """``observe_fn(t, y, args)`` of each saved state, in one ``lax.map`` over the saved times.
+
+    The solve saves states and they are observed afterwards because diffrax
+    places a save function twice in a solve's program (in its step loop, and
+    for a span of no length), and the observables are the largest part of
+    it: observed here they are compiled once (the paper's sail: the solve's
+    XLA compile 3.3 s shorter). ``states``: leaves (time, ...); those after
+    ``t_end`` (s), never written, are ``fill`` (a finite state, e.g. the
+    start) instead, so that their unspecified observables stay finite and
+    carry no NaN into a derivative.
+    """
+    def one(point):
+        t, y = point
+        y = jax.tree.map(lambda a, b: jnp.where(t > t_end, b, a), y, fill)
+        return observe_fn(t, y, args)
+
+    return jax.lax.map(one, (ts, states))
 
 
 def _observe_projected(t, y, system):

@@ -102,16 +102,17 @@ ROS34PW3 = transformed(
 )
 
 
-def _combine(y0, coeffs, us, scale=1.0):
-    """``y0 + scale sum_j coeffs[j] us[j]`` over PyTrees (``coeffs`` static; zeros skipped)."""
-    terms = [(c, u) for c, u in zip(coeffs, us) if c != 0.0]
-    if not terms:
-        return y0
+def _weighted(coeffs, us):
+    """``sum_j coeffs[j] us[j]`` over a PyTree of stage-stacked arrays ``us`` (leaves (s, ...), ``coeffs`` (s,))."""
+    return jax.tree.map(lambda u: jnp.tensordot(coeffs, u, axes=1), us)
 
-    def add(y, *xs):
-        return y + scale * sum(c * x for (c, _), x in zip(terms, xs))
 
-    return jax.tree.map(add, y0, *(u for _, u in terms))
+def _lower(rows, n):
+    """The strictly lower triangle of a tableau's ``a`` or ``c`` as an (n, n) array (row i: the weights of ``u_0 .. u_{i-1}``)."""
+    out = np.zeros((n, n))
+    for i in range(n):
+        out[i, :i] = rows[i][:i]
+    return out
 
 
 class Linearisation(eqx.Module):
@@ -163,18 +164,26 @@ class RosenbrockW(diffrax.AbstractAdaptiveSolver):
         f0 = jax.lax.cond(made_jump, lambda: terms.vf(t0, y0, args), lambda: solver_state)
         factors = lin.factor(t0, y0, args, 1.0 / (h * tab.gamma))
         f_t = None if lin.time_derivative is None else lin.time_derivative(t0, y0, args)
-        us = []
-        for i in range(len(tab.m)):
-            if i == 0:
-                rate = f0
-            else:
-                rate = terms.vf(t0 + tab.alpha[i] * h, _combine(y0, tab.a[i][:i], us), args)
-            rhs = _combine(rate, tab.c[i][:i], us, 1.0 / h)
-            if f_t is not None and tab.d[i] != 0.0:
-                rhs = jax.tree.map(lambda r, g: r + tab.d[i] * h * g, rhs, f_t)
-            us.append(lin.solve(factors, rhs, args))
-        y1 = _combine(y0, tab.m, us)
-        y_error = _combine(jax.tree.map(jnp.zeros_like, y0), tab.m_err, us)
+        n = len(tab.m)
+
+        def stage(us, row):
+            """Stage ``i``: its rate at ``y0 + sum_j a_ij u_j`` (``f0`` for the first), then ``u_i``."""
+            i, a, c, alpha, d = row
+            point = jax.tree.map(lambda y, w: y + w, y0, _weighted(a, us))
+            rate = jax.lax.cond(i == 0, lambda: f0, lambda: terms.vf(t0 + alpha * h, point, args))
+            rhs = jax.tree.map(lambda r, w: r + w / h, rate, _weighted(c, us))
+            if f_t is not None:
+                rhs = jax.tree.map(lambda r, g: r + d * h * g, rhs, f_t)
+            u = lin.solve(factors, rhs, args)
+            return jax.tree.map(lambda stack, x: stack.at[i].set(x), us, u), None
+
+        # one scan over the stages, so the vector field and the solve are compiled once, not once a stage
+        rows = (jnp.arange(n), jnp.asarray(_lower(tab.a, n)), jnp.asarray(_lower(tab.c, n)),
+                jnp.asarray(tab.alpha), jnp.asarray(tab.d))
+        stacked = jax.tree.map(lambda y: jnp.zeros((n,) + jnp.shape(y), jnp.result_type(y)), y0)
+        us, _ = jax.lax.scan(stage, stacked, rows)
+        y1 = jax.tree.map(lambda y, w: y + w, y0, _weighted(jnp.asarray(tab.m), us))
+        y_error = _weighted(jnp.asarray(tab.m_err), us)
         f1 = terms.vf(t1, y1, args)
         k0, k1 = (jax.tree.map(lambda f: h * f, f) for f in (f0, f1))
         dense_info = dict(y0=y0, y1=y1, k0=k0, k1=k1)

@@ -1,8 +1,8 @@
 """The shared-step block: B members of one structure integrated as one state, with one step size.
 
 The block's state is ``((B,) State, t_dead (B,))``. The vector field, the
-constraint projection, the Rosenbrock-W step matrix and the observables are
-``vmap``-ed over members inside one step; the error norm is the maximum
+constraint projection and the Rosenbrock-W step matrix are ``vmap``-ed over
+members inside one step, the observables over members at each saved time; the error norm is the maximum
 over members of each member's RMS error, so every member meets the
 tolerances; there is no batched ``while_loop``: the solver's control flow
 (accept/reject, saving, interpolation) runs once per step for the whole

@@ -125,9 +125,9 @@ def run_chunk(structure, options, mode, params, controls, ts, chunk_size):
 
 
 def member_bytes(structure, n_times: int) -> int:
-    """Estimated device memory of one member (bytes): saved observables, solver stages, mass matrices."""
+    """Estimated device memory of one member (bytes): saved states and observables, solver stages, mass matrices."""
     state = 2 * 3 * structure.n_points
-    return 8 * (2 * n_times * saved_floats(structure) + 40 * state + 4 * structure.n_points**2)
+    return 8 * (n_times * (2 * saved_floats(structure) + state) + 40 * state + 4 * structure.n_points**2)
 
 
 def block_size(plan, chunk_size, memory_budget, n_devices) -> int:
