@@ -2,9 +2,9 @@
 
 The block's state is ``((B,) State, t_dead (B,))``. The vector field, the
 constraint projection and the Rosenbrock-W step matrix are ``vmap``-ed over
-members inside one step, the observables over members at each saved time; the error norm is the maximum
-over members of each member's RMS error, so every member meets the
-tolerances; there is no batched ``while_loop``: the solver's control flow
+members inside one step, the observables over members at each saved time;
+the error norm is the maximum over members of each member's RMS error, so
+every member meets the tolerances; there is no batched ``while_loop``: the solver's control flow
 (accept/reject, saving, interpolation) runs once per step for the whole
 block. A member whose state becomes non-finite is frozen (rates zero, error
 ignored) at ``t_dead``; the others go on.
