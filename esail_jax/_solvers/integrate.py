@@ -396,7 +396,7 @@ def observe_saved(observe_fn, ts, states, t_end, fill, args):
     places a save function twice in a solve's program (in its step loop, and
     for a span of no length), and the observables are the largest part of
     it: observed here they are compiled once (the paper's sail: the solve's
-    XLA compile 3.3 s shorter). ``states``: leaves (time, ...); those after
+    XLA compile ~3 s shorter). ``states``: leaves (time, ...); those after
     ``t_end`` (s), never written, are ``fill`` (a finite state, e.g. the
     start) instead, so that their unspecified observables stay finite and
     carry no NaN into a derivative.
