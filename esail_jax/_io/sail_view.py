@@ -125,6 +125,14 @@ def deflection_factor(ds: xr.Dataset, indices: Sequence[int] | None = None) -> f
     return max(step * decade for step in (1.0, 2.0, 5.0) if step * decade <= raw)
 
 
+def _factor(ds: xr.Dataset, indices: Sequence[int], exaggeration: float | None) -> float:
+    """``exaggeration`` (> 0), or :func:`deflection_factor` at the saved times ``indices`` where it is None."""
+    factor = deflection_factor(ds, indices) if exaggeration is None else float(exaggeration)
+    if not factor > 0:
+        raise ValueError(f"exaggeration = {exaggeration!r}: must be > 0")
+    return factor
+
+
 def _snapshot(ds: xr.Dataset, i: int, frame: str, factor: float) -> _Snapshot:
     main, aux = _pieces(ds, i, frame)
     main = [line + (factor - 1.0) * _bow(line) for line in main]
@@ -219,9 +227,7 @@ def shape(ds: xr.Dataset, t: float | None = None, *, frame: str = "hub", exagger
     require_shape(ds)
     _check_frame(frame)
     i = time_index(ds, t)
-    factor = deflection_factor(ds, [i]) if exaggeration is None else float(exaggeration)
-    if not factor > 0:
-        raise ValueError(f"exaggeration = {exaggeration!r}: must be > 0")
+    factor = _factor(ds, [i], exaggeration)
     snap = _snapshot(ds, i, frame, factor)
     fig = Figure(figsize=(12.0, 5.6), layout="constrained")
     grid = fig.add_gridspec(1, 2, width_ratios=(1.25, 1.0))
@@ -296,9 +302,7 @@ def animate(ds: xr.Dataset, path: str | os.PathLike, *, frame: str = "hub", fram
         rc["animation.ffmpeg_path"] = exe
         writer = animation.FFMpegWriter(fps=fps, codec="libx264", extra_args=["-pix_fmt", "yuv420p"])
     picked = _frame_indices(ds.sizes["time"], frames)
-    factor = deflection_factor(ds, picked) if exaggeration is None else float(exaggeration)
-    if not factor > 0:
-        raise ValueError(f"exaggeration = {exaggeration!r}: must be > 0")
+    factor = _factor(ds, picked, exaggeration)
     snaps = [_snapshot(ds, i, frame, factor) for i in picked]
     half = _extent(snaps)
     fig = Figure(figsize=(6.4, 6.4), layout="constrained")

@@ -107,14 +107,6 @@ def _weighted(coeffs, us):
     return jax.tree.map(lambda u: jnp.tensordot(coeffs, u, axes=1), us)
 
 
-def _lower(rows, n):
-    """The strictly lower triangle of a tableau's ``a`` or ``c`` as an (n, n) array (row i: the weights of ``u_0 .. u_{i-1}``)."""
-    out = np.zeros((n, n))
-    for i in range(n):
-        out[i, :i] = rows[i][:i]
-    return out
-
-
 class Linearisation(eqx.Module):
     """How a solver gets ``W``: ``factor(t, y, args, shift) -> factors``, ``solve(factors, r, args) -> u``.
 
@@ -178,7 +170,8 @@ class RosenbrockW(diffrax.AbstractAdaptiveSolver):
             return jax.tree.map(lambda stack, x: stack.at[i].set(x), us, u), None
 
         # one scan over the stages, so the vector field and the solve are compiled once, not once a stage
-        rows = (jnp.arange(n), jnp.asarray(_lower(tab.a, n)), jnp.asarray(_lower(tab.c, n)),
+        # row i of a and c: the weights of u_0 .. u_{i-1} (the strictly lower triangle)
+        rows = (jnp.arange(n), jnp.asarray(np.tril(tab.a, -1)), jnp.asarray(np.tril(tab.c, -1)),
                 jnp.asarray(tab.alpha), jnp.asarray(tab.d))
         stacked = jax.tree.map(lambda y: jnp.zeros((n,) + jnp.shape(y), jnp.result_type(y)), y0)
         us, _ = jax.lax.scan(stage, stacked, rows)
