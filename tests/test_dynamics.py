@@ -16,7 +16,7 @@ import pytest
 import esail_jax as es
 from esail_jax._model import environment, initial
 from esail_jax._model.constants import AU, MU_SUN
-from esail_jax._model.dynamics import State
+from esail_jax._model.dynamics import State, vector_field
 from esail_jax._model.observables import observe
 from esail_jax._model.model import model_from_config
 from esail_jax._drivers.simulate import solve
@@ -182,6 +182,45 @@ def test_thrust_per_unit_length_matches_model():
     thrust = np.asarray(obs["thrust_b"])
     assert thrust[0] == pytest.approx(4 * 1000.0 * 3.09e-7, rel=5e-3)
     assert np.abs(thrust[1:]).max() < 1e-12 * thrust[0]
+
+
+# ---------------------------------------------------- the spinning equilibrium
+
+EQUILIBRIUM_SAILS = {
+    "paper's sail": {},
+    "3 x 2, no ring": {"main_tether.count": 3, "main_tether.elements": 2, "aux_tether.enabled": False},
+    "4 x 20 edge-on, consistent mass": {"main_tether.count": 4, "main_tether.elements": 20,
+                                        "attitude.sail_angle_deg": 90.0, "main_tether.mass_matrix": "consistent"},
+    "6 x 5 of 10 m at 0.5 rad/s": {"main_tether.count": 6, "main_tether.elements": 5, "main_tether.length": 10.0,
+                                   "hub.spin_rate": 0.5},
+    "heavy units, 6-element ring": {"remote_unit.mass": 20.0, "aux_tether.elements": 6},
+}
+
+
+@pytest.mark.parametrize("overrides", EQUILIBRIUM_SAILS.values(), ids=EQUILIBRIUM_SAILS.keys())
+def test_the_equilibrium_start_is_rigid_spin_of_the_models_forces(overrides):
+    """docs/model.md section 6: at the equilibrium start every acceleration is the centripetal ``-w^2 P q``.
+
+    Thrust, gravity and control off, so rigid spin about ``Xb`` at ``w`` is
+    a solution of the model; the start's root find (Newton from the analytic
+    stretch and the bowed ring) must land on it for sails far from the
+    paper's: every coordinate within 2e-8 of ``w^2 (r + L)`` (measured
+    5e-12-6e-9, the largest on the 10 m sail, whose tensions are 1e4 times
+    its centrifugal scale in EA x strain round-off). A start that stopped one
+    Newton step short is off by 1e-6 and more; the unstretched start by the
+    whole load, O(1).
+    """
+    cfg = es.default_config().replace(**{"environment.thrust": False, "environment.gravity": False,
+                                         "control.mode": "none", **overrides})
+    model = model_from_config(cfg)
+    system = assemble(model.structure, model.params)
+    y = initial.start(system, "equilibrium")
+    accel = vector_field(0.0, y, system).qd
+    x_b = initial.body_axes(model.params.sail_angle)[0]
+    perp = y.q - x_b[:, None] * (x_b @ y.q)[None, :]
+    w = float(model.params.spin_rate)
+    scale = w**2 * float(model.params.hub_radius + model.params.main_length)
+    assert float(jnp.max(jnp.abs(accel + w**2 * perp))) < 2e-8 * scale
 
 
 # ---------------------------------------------------- analytic limits, 10.6

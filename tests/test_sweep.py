@@ -294,9 +294,8 @@ _EQUILIBRIUM = textwrap.dedent("""
 
 @pytest.mark.slow
 def test_equilibrium_starts_on_two_devices():
-    """The spinning equilibrium's root find (optimistix, lineax) inside ``shard_map``: it failed with
-    lineax's "pytree does not match out_structure" on more than one device, so a multi-device sweep
-    of the default start did not run (in either mode: both start the same way). The CPU is split by
+    """A multi-device sweep of the default start (the spinning equilibrium's root find per member, in
+    either mode: both start the same way) runs on two devices. The CPU is split by
     ``use_cpu_cores(2)``. Every member must end ``ok`` from a stretched start (root tensions of
     2.3e-3 N; an unstretched start has none); that sharded blocks give the one-device numbers is
     test_four_devices_equal_one's."""

@@ -9,7 +9,6 @@ sail angle ``a`` about ``Zs``), ``Yb = Zs x Xb``, ``Zb = Zs``. Main tether
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-import optimistix as optx
 
 from .constants import MU_SUN
 from .dynamics import State, elastic_force
@@ -99,7 +98,7 @@ def equilibrium(system, *, rtol=1e-10, atol=1e-10, max_steps=100):
 
     Solves, for the tether nodes with the hub held, ``F_el(q) + M (w^2 P q) = 0``
     in the frame spinning at ``w_spin`` about ``Xb`` (``P`` projects onto the
-    spin plane through the hub CM), with a dogleg trust region from the analytic
+    spin plane through the hub CM), by Newton's method (:func:`_root`) from the analytic
     tension of a spinning tether with tip mass and a slightly bowed aux guess
     (a straight unstretched aux chord has no transverse stiffness).
     Then adds the rigid-rotation velocities. A deploying sail: the part
@@ -186,20 +185,42 @@ def _paying_out(system):
 def _root(residual, x0, args, rtol, atol, max_steps):
     """Root ``x`` (3, k) of ``residual(x, args)``, differentiable in ``args`` by the implicit function theorem.
 
-    A dogleg trust region (Gauss-Newton steps, the gradient step where the
-    model is poor) finds the root with ``args`` held constant, then one
-    Newton step with the dense Jacobian ``J`` (LU) gives the derivative
-    ``dx = -J^-1 dr/dargs`` exactly at the root (a least-squares adjoint
+    Newton's method with the dense Jacobian ``J`` (``jacfwd``, LU) and
+    ``args`` held constant, each step halved until the residual's norm falls
+    (at most 30 halvings, so round-off near the root cannot stall it), until
+    the Newton step is within ``atol + rtol |x|`` (m) of every coordinate or
+    ``max_steps`` steps were taken: from the analytic guess 2-8 steps for
+    the sails of the tests, converging quadratically. Then one more
+    Newton step, with ``args`` traced and the last ``J``, gives the
+    derivative ``dx = -J^-1 dr/dargs`` at the root (a least-squares adjoint
     would solve with ``J^T J``, whose condition number squares ``J``'s,
     ~6e7 for a spinning sail: the tethers' rotation about the spin axis
     against the hub is soft).
     """
     frozen = jax.lax.stop_gradient(args)
-    solver = optx.Dogleg(rtol=rtol, atol=atol)
-    root = optx.root_find(residual, solver, x0, frozen, max_steps=max_steps, throw=False).value
-    jac = jax.jacfwd(residual)(root, frozen).reshape(root.size, root.size)
-    step = jnp.linalg.solve(jac, residual(root, args).ravel())
-    return root - step.reshape(root.shape)
+    shape = x0.shape
+    flat = lambda x, a: residual(x.reshape(shape), a).ravel()  # noqa: E731
+
+    def newton(carry):
+        x, _, k, _ = carry
+        r, jac = flat(x, frozen), jax.jacfwd(flat)(x, frozen)
+        dx = -jnp.linalg.solve(jac, r)
+        norm = jnp.sum(r * r)
+
+        def worse(c):
+            alpha, tried = c
+            trial = flat(x + alpha * dx, frozen)
+            return (jnp.sum(trial * trial) >= norm) & (tried < 30)
+
+        alpha, _ = jax.lax.while_loop(worse, lambda c: (c[0] / 2, c[1] + 1), (jnp.asarray(1.0), 0))
+        done = jnp.all(jnp.abs(dx) <= atol + rtol * jnp.abs(x))
+        return x + alpha * dx, jac, k + 1, done
+
+    n = x0.size
+    x, jac, _, _ = jax.lax.while_loop(lambda c: (~c[3]) & (c[2] < max_steps), newton,
+                                      (x0.ravel(), jnp.eye(n), 0, jnp.asarray(False)))
+    step = jnp.linalg.solve(jac, flat(x, args))
+    return (x - step).reshape(shape)
 
 
 def _unit_cols(v):

@@ -49,11 +49,8 @@ def block(structure, options, mode, params, controls, ts, state0):
 def block_starts(structure, options, params, controls):
     """Every member's initial :class:`~esail_jax._model.dynamics.State` (leaves ``(B, 3, n)``), as a single run's.
 
-    Member by member (``lax.map``), in a program of its own, so that a
-    block's equilibrium starts (root finds with lineax's linear solves) run
-    outside ``shard_map``, where lineax refuses vectors whose abstract
-    sharding differs from its operator's, and so that one device and
-    several start every block alike.
+    Member by member (``lax.map``), in a program of its own outside
+    ``shard_map``, so that one device and several start every block alike.
     """
     ts = jnp.zeros(1)
     return jax.lax.map(lambda pc: start(Model(structure=structure, options=options, params=pc[0],
