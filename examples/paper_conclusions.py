@@ -69,14 +69,18 @@ OUTPUT_ONLY = ("save_shape",)
 
 
 def fingerprint(cfg):
-    """A short hash of a resolved config's TOML text: it changes with any key or default, except the
-    :data:`OUTPUT_ONLY` keys at their default (they change what a run writes, not its numbers)."""
-    from esail_jax.config import SCHEMA
+    """A short hash of a resolved config's TOML text and the method and tolerances it integrates with
+    (``solver_choice``: an unset tolerance's value is a default of the code, not of the TOML): it changes
+    with any key or default, except the :data:`OUTPUT_ONLY` keys at their default (they change what a
+    run writes, not its numbers)."""
+    from esail_jax.config import SCHEMA, solver_choice
 
     text = cfg.to_toml()
     for key in OUTPUT_ONLY:
         if getattr(cfg.output, key) == SCHEMA["output"][key].default:
             text = re.sub(rf"^{key} = .*\n", "", text, flags=re.M)
+    choice = solver_choice(cfg)
+    text += f"\n# integrated with {choice.method}, rtol {choice.rtol!r}, atol {choice.atol!r}\n"
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
@@ -130,7 +134,8 @@ def _dominant_period(t, x):
 def run_info(ds):
     """What a run cost and how it ended."""
     return {"status": ds.attrs["status"], "t_end": float(ds.attrs["t_end"]), "steps": int(ds.attrs["num_steps"]),
-            "rejected": int(ds.attrs["num_rejected_steps"]), "wall": float(ds.attrs["wall_time"])}
+            "rejected": int(ds.attrs["num_rejected_steps"]), "wall": float(ds.attrs["wall_time"]),
+            "method": str(ds.attrs["method"]), "rtol": float(ds.attrs["rtol"]), "atol": float(ds.attrs["atol"])}
 
 
 def paper_numbers(r):
@@ -403,22 +408,25 @@ def render(numbers):
         "- Sections 3.1-3.3: the example files `no_thrust`, `sail_angle_0`, `sail_angle_30`, `type_I`, "
         "`type_II`, `type_III`: Table 1's sail, 12 x 10 main and 12 x 4 aux elements, 15 h, "
         "saved every 60 s, from the spinning equilibrium (the default start, model.md section 6: "
-        "from the nominal-length start the undamped hub tumbles). RK4 (the default method), rtol = atol = 1e-8.",
+        "from the nominal-length start the undamped hub tumbles).",
         "- Section 3.4: the five `control_*` files, 10 h from the spinning equilibrium at 0.004 rad/s "
-        "(the four hub-torque files with Dopri8, the hub + remote-unit file with RK4; rtol = atol = 1e-8).",
+        "at the default method and tolerances (`solver.method = \"auto\"`, tolerances unset).",
         "- Section 3.5: `deployment_1km_10km`: the 12 main tethers reeled out from 1 to 10 km at "
         "0.5 m/s, 10 h with hub and remote-unit control, from the spinning equilibrium at 1 km "
-        "paying out at the reel speed, Dopri8 at rtol = atol = 1e-7, with the rigid-sail momentum budget "
+        "paying out at the reel speed, with the rigid-sail momentum budget "
         "(`reproduce_deployment.py`).",
-        "- Wall times: two cases at a time on the 2-core machine for the RK4 runs, so each is slower than "
+        "- Wall times: two cases at a time on the 2-core machine, so each is slower than "
         "alone (the 15 h `sail_angle_30` alone: docs/performance.md).",
+        "- Method and tolerances: each run's own, as its result file records them (the sections 3.1-3.4 "
+        "files leave them to the defaults, docs/model.md section 4).",
         "",
-        "| case | status | simulated (h) | steps (rejected) | wall (s) |",
-        "| --- | --- | --- | --- | --- |",
+        "| case | status | simulated (h) | method, rtol = atol | steps (rejected) | wall (s) |",
+        "| --- | --- | --- | --- | --- | --- |",
     ]
     for name, m in [*((k, p[k]) for k in PAPER_CASES), *((k, c[k]) for k in CONTROL_CASES), (DEPLOY_CASE, d)]:
-        lines.append(f"| `{name}` | {m['status']} | {m['t_end'] / 3600:.3g} | {m['steps']} ({m['rejected']}) | "
-                     f"{m['wall']:.0f} |")
+        tolerance = f"{m['rtol']:g}" if m["rtol"] == m["atol"] else f"{m['rtol']:g}, atol {m['atol']:g}"
+        lines.append(f"| `{name}` | {m['status']} | {m['t_end'] / 3600:.3g} | {m['method']}, {tolerance} | "
+                     f"{m['steps']} ({m['rejected']}) | {m['wall']:.0f} |")
     lines += ["", "## Conclusions", "",
               "| conclusion | the paper | the project | verdict | figure | departure |",
               "| --- | --- | --- | --- | --- | --- |"]

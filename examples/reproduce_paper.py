@@ -86,14 +86,18 @@ def with_overrides(cfg, args):
 
 
 def stored_run(cfg, path):
-    """The run of ``cfg`` stored at ``path``, or None (no file, not a run file, or another configuration)."""
+    """The run of ``cfg`` stored at ``path``, or None (no file, not a run file, another configuration, or
+    another method or tolerance than ``cfg`` resolves to today: an unset tolerance is the code's default)."""
     if not path.exists():
         return None
     try:
         ds = es.plot.load_run(path)
     except es.plot.RunFileError:
         return None
-    return ds if ds.attrs.get("config") == cfg.to_toml() else None
+    choice = es.config.solver_choice(cfg)
+    same = (ds.attrs.get("config") == cfg.to_toml() and ds.attrs.get("method") == choice.method
+            and ds.attrs.get("rtol") == choice.rtol and ds.attrs.get("atol") == choice.atol)
+    return ds if same else None
 
 
 # --------------------------------------------------------------------------
