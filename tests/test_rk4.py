@@ -11,11 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-import esail_jax as es
-from esail_jax._model.model import model_from_config
-from esail_jax._model.system import assemble
-from esail_jax._solvers.integrate import step_limit
-from esail_jax._solvers.rk4 import IMAGINARY_LIMIT, RK4
+from esail_jax._solvers.rk4 import RK4
 from test_rosenbrock import _oscillator  # the driven van der Pol oscillator the W-methods' order test uses
 
 
@@ -84,38 +80,3 @@ def test_imaginary_axis_stability_limit(z, bounded):
                               jnp.array([1.0, 0.0]), stepsize_controller=diffrax.ConstantStepSize(), max_steps=1001)
     amplitude = float(jnp.linalg.norm(sol.ys[-1]))
     assert (amplitude <= 1.0) if bounded else (amplitude > 1e10), amplitude
-
-
-def _face_on(**overrides):
-    """4 face-on tethers of 8 elements with the ring, 600 s from the spinning equilibrium (the default config's
-    method, RK4, and tolerance otherwise)."""
-    return es.default_config().replace(**{
-        "main_tether.count": 4, "main_tether.elements": 8, "aux_tether.elements": 2,
-        "output.duration": 600.0, "output.save_interval": 10.0, "output.progress": False, **overrides})
-
-
-@pytest.mark.parametrize("mass", ["consistent", "lumped"])
-def test_the_step_limit_is_inside_the_stability_region_of_the_fastest_mode(mass):
-    """``step_limit`` times the sail's fastest mode (``es.modes``: the Jacobian's eigenvalues at the
-    equilibrium, thrust and gravity off) is inside RK4's limit ``2 sqrt 2``, and within 10 % of it.
-
-    The limit comes from a bound on the fastest element, not from the Jacobian: the bound must not
-    be below the true frequency (a step past the limit would grow the mode), nor so far above it that
-    the controller loses the steps the limit was for. Measured 0.94 (consistent) and 0.97 (lumped) of
-    ``2 sqrt 2``.
-    """
-    cfg = _face_on(**{"main_tether.mass_matrix": mass, "environment.thrust": False, "environment.gravity": False})
-    fastest = float(es.modes(cfg).frequency.max())
-    model = model_from_config(cfg)
-    reach = float(step_limit("rk4", assemble(model.structure, model.params))) * fastest
-    assert 0.9 * IMAGINARY_LIMIT < reach <= IMAGINARY_LIMIT, reach / IMAGINARY_LIMIT
-
-
-def test_rk4_at_its_stability_limit_rejects_few_steps():
-    """A face-on sail from the equilibrium steps at RK4's stability limit: under 2 % of its steps are
-    rejected over 600 s (measured 10 of 3 064). A controller free to propose steps past the limit had
-    690 of 3 624 rejected, as each step it grew past the limit was."""
-    ds = es.simulate(_face_on())
-    assert ds.attrs["method"] == "rk4" and ds.attrs["status"] == "ok"
-    assert ds.attrs["num_rejected_steps"] < 0.02 * ds.attrs["num_steps"], (
-        ds.attrs["num_rejected_steps"], ds.attrs["num_steps"])

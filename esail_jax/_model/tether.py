@@ -41,20 +41,6 @@ def mass_matrix(rho, l0, lumped):
     return rho * l0 / 6.0 * jnp.array([[2.0, 1.0], [1.0, 2.0]])
 
 
-def highest_frequency(ea, rho, l0, lumped):
-    """The highest natural frequency (rad/s) of a free element of ``l0`` (m): ``sqrt(c EA / (rho l0^2))``.
-
-    The eigenvalue of its axial stiffness ``EA / l0 [[1, -1], [-1, 1]]``
-    (N/m) against :func:`mass_matrix`: ``c = 4`` lumped, ``12`` consistent.
-    By Irons' theorem no mode of an assembly of such elements, with point
-    masses added and constraints imposed, is faster than its fastest
-    element, so this bounds the sail's axial modes from above (the paper's
-    sail: 17.64 rad/s against its Jacobian's 17.04). Tension adds a
-    stiffness of ``EA`` times ~3 strains, 3e-4 of it on the paper's sail.
-    """
-    return jnp.sqrt((4.0 if lumped else 12.0) * ea / (rho * l0**2))
-
-
 def strain(xa, xb, l0):
     """Green-Lagrange strain ``(|xb - xa|^2 - l0^2) / (2 l0^2)`` (dimensionless)."""
     d = xb - xa

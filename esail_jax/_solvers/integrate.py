@@ -31,7 +31,6 @@ from . import rk4, rosenbrock
 from ..config import SCHEMA, SOLVER_CLASSES, default_config, solver_choice
 from .._model.dynamics import State, project, taut, vector_field
 from .._model.observables import observe
-from .._model.tether import highest_frequency
 
 SOLVERS = {name: next(getattr(m, cls) for m in (rk4, rosenbrock, diffrax) if hasattr(m, cls))
            for name, cls in SOLVER_CLASSES.items()}
@@ -215,31 +214,6 @@ def jump_times(structure, params):
     return jnp.sort(jnp.concatenate([jnp.ravel(params.control_start), jnp.ravel(stop)]))
 
 
-def step_limit(method: str, system):
-    """The largest step (s) the adaptive controller may propose for ``method``, or None (no limit).
-
-    RK4 (the method ``auto`` picks where the axial waves are not excited)
-    steps at its stability limit there, ``2 sqrt 2 / w_max``: a controller
-    that proposes a step past it has it rejected, and on a face-on sail
-    one step in four was (600 s of the default case: 4 796 steps, 1 124
-    rejected; limited here 3 700, none rejected, each series closer to the
-    reference). ``w_max`` is bounded from above by the fastest element
-    (:func:`~esail_jax._model.tether.highest_frequency`), so the limit is
-    never past the true one; 0.99 of it leaves room for the tension's
-    stiffening. None for other methods and for sails whose elements change
-    (a deployment's growing root element, a cut tether's pieces).
-    """
-    s = system.structure
-    if method != "rk4" or s.deployment or s.faults:
-        return None
-    fastest = jnp.max(highest_frequency(system.ea_main, system.params.main_linear_density, system.l0_main,
-                                        s.main_lumped))
-    if s.aux:
-        fastest = jnp.maximum(fastest, jnp.max(highest_frequency(
-            system.ea_aux, system.params.aux_linear_density, system.l0_aux, s.aux_lumped)))
-    return jax.lax.stop_gradient(0.99 * rk4.IMAGINARY_LIMIT / fastest)
-
-
 # --------------------------------------------------------------------------
 # The projected step
 
@@ -352,7 +326,6 @@ def integrate(
     stop_on_nonfinite: bool = True,
     linearisation: rosenbrock.Linearisation | None = None,
     switches: Callable | None = None,
-    dtmax=None,
 ) -> Solution:
     """One ``diffeqsolve`` from ``t0`` to ``t1`` (s), saving ``observe_fn(t, y, args)`` at ``ts`` (:func:`observe_saved`).
 
@@ -371,7 +344,6 @@ def integrate(
             (default :data:`esail_jax._solvers.rosenbrock.TETHERS`, for a single System; unused by explicit methods).
         switches: a module-level ``(t, y, args) -> bool array`` whose changes between
             accepted steps are counted (:func:`stepper`, :attr:`Solution.crossings`).
-        dtmax: the largest step (s) the adaptive controller may take (:func:`step_limit`; None: any).
 
     With ``options.interruptible`` (sweeps and tuning, whose solves are not
     split in segments) the solve asks the host every :data:`WATCH_EVERY`
@@ -384,7 +356,7 @@ def integrate(
     """
     if options.adaptive:
         kw = {} if norm is None else {"norm": norm}
-        controller = diffrax.PIDController(rtol=controls.rtol, atol=controls.atol, jump_ts=jumps, dtmax=dtmax, **kw)
+        controller = diffrax.PIDController(rtol=controls.rtol, atol=controls.atol, jump_ts=jumps, **kw)
     else:
         controller = diffrax.ConstantStepSize()
     saveat = diffrax.SaveAt(subs=[diffrax.SubSaveAt(ts=ts), diffrax.SubSaveAt(t1=True)],
@@ -447,7 +419,7 @@ def integrate_system(system, y0, t0, t1, ts, *, options: SolverOptions, controls
     jumps = jump_times(system.structure, system.params) if options.adaptive else None
     return integrate(vector_field, y0, system, t0, t1, ts, _observe_projected,
                      options=options, controls=controls, jumps=jumps,
-                     switches=taut if options.count_slack else None, dtmax=step_limit(options.method, system))
+                     switches=taut if options.count_slack else None)
 
 
 # --------------------------------------------------------------------------

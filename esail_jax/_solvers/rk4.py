@@ -14,7 +14,6 @@ so the error estimate costs no evaluation; dense output is diffrax's
 third-order Hermite interpolation.
 """
 
-import math
 from typing import ClassVar
 
 import diffrax
@@ -46,9 +45,3 @@ class RK4(diffrax.AbstractERK):
 
 
 eqxi.doc_remove_args("scan_kind")(RK4.__init__)
-
-
-IMAGINARY_LIMIT = 2.0 * math.sqrt(2.0)
-"""How far up the imaginary axis RK4's stability region reaches: ``|R(iy)| <= 1`` for ``y <= 2 sqrt 2``
-(``|R(iy)|^2 = 1 - y^6 / 72 + y^8 / 576``). Beyond it an undamped mode grows fast (1.5x per step at
-``y = 3``), so the step-size controller rejects the step."""
