@@ -205,10 +205,10 @@ def test_the_equilibrium_start_is_rigid_spin_of_the_models_forces(overrides):
     a solution of the model; the start's root find (Newton from the analytic
     stretch and the bowed ring) must land on it for sails far from the
     paper's: every coordinate within 2e-8 of ``w^2 (r + L)`` (measured
-    5e-12-6e-9, the largest on the 10 m sail, whose tensions are 1e4 times
-    its centrifugal scale in EA x strain round-off). A start that stopped one
-    Newton step short is off by 1e-6 and more; the unstretched start by the
-    whole load, O(1).
+    7e-12 to 6e-9, the largest on the 10 m sail, where the round-off of
+    ``EA x strain`` is largest against the centrifugal scale). Stopped after
+    three Newton steps, three of the five sails miss the bound by 4x to
+    7e4x; the unstretched start misses it by the whole load, O(1).
     """
     cfg = es.default_config().replace(**{"environment.thrust": False, "environment.gravity": False,
                                          "control.mode": "none", **overrides})

@@ -216,9 +216,8 @@ def _root(residual, x0, args, rtol, atol, max_steps):
         done = jnp.all(jnp.abs(dx) <= atol + rtol * jnp.abs(x))
         return x + alpha * dx, jac, k + 1, done
 
-    n = x0.size
     x, jac, _, _ = jax.lax.while_loop(lambda c: (~c[3]) & (c[2] < max_steps), newton,
-                                      (x0.ravel(), jnp.eye(n), 0, jnp.asarray(False)))
+                                      (x0.ravel(), jnp.eye(x0.size), 0, jnp.asarray(False)))
     step = jnp.linalg.solve(jac, flat(x, args))
     return (x - step).reshape(shape)
 
