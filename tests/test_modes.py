@@ -284,3 +284,36 @@ def test_a_stability_map_over_hub_mass_finds_the_heavy_hub_stable():
     tilt = m.growth_rate.sel(label="hub tilt").values[:, 0]
     assert tilt[0] > 1e-3 > tilt[1]
     assert m.max_growth_rate.values[0, 0] >= tilt[0]
+
+
+# sails whose fastest mode is bounded by different things: uniform chains (consistent and lumped mass),
+# one short element carrying a remote unit, tiny fast elements, heavy remote units on a fine ring
+BOUNDED = {
+    "4 x 8, consistent": {"main_tether.count": 4, "main_tether.elements": 8, "aux_tether.elements": 2},
+    "4 x 8, lumped": {"main_tether.count": 4, "main_tether.elements": 8, "aux_tether.elements": 2,
+                      "main_tether.mass_matrix": "lumped", "aux_tether.mass_matrix": "lumped"},
+    "3 x 10 m of one element": {"main_tether.count": 3, "main_tether.length": 10.0, "main_tether.elements": 1,
+                                "aux_tether.enabled": False, "hub.spin_rate": 0.1},
+    "6 x 10 m of 5, 0.5 rad/s": {"main_tether.count": 6, "main_tether.length": 10.0, "main_tether.elements": 5,
+                                 "hub.spin_rate": 0.5, "aux_tether.elements": 3},
+    "4 x 6, 20 kg units": {"main_tether.count": 4, "main_tether.elements": 6, "remote_unit.mass": 20.0,
+                           "aux_tether.elements": 6},
+}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", BOUNDED)
+def test_the_frequency_bound_is_above_the_fastest_mode_and_close_to_it(case):
+    """``linear.frequency_bound`` (what caps RK4's step) against the fastest of ``es.modes`` (the Jacobian's
+    eigenvalues at the equilibrium, thrust and gravity off): never below it (a step past the true limit
+    grows the mode), and within 10 % above (measured 2-8 %; the paper's sail 3.5 %). The element bound
+    alone (Irons') was 400x too high on the one-element tethers, whose remote units bound the mode."""
+    from esail_jax._model.linear import frequency_bound
+    from esail_jax._model.model import model_from_config
+    from esail_jax._model.system import assemble
+
+    cfg = es.default_config().replace(**{"environment.thrust": False, "environment.gravity": False, **BOUNDED[case]})
+    fastest = float(es.modes(cfg).frequency.max())
+    model = model_from_config(cfg)
+    bound = float(frequency_bound(assemble(model.structure, model.params), es.start(model).q))
+    assert fastest <= bound <= 1.1 * fastest, bound / fastest

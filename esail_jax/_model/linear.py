@@ -22,7 +22,9 @@ components are entries ``3c .. 3c+2``, the hub's twelve first.
 import jax
 import jax.numpy as jnp
 
-from .dynamics import State, vector_field
+from . import tether
+from .dynamics import State, ends, vector_field
+from .gather import chain_forces, nodes, scatter
 from .initial import initial_omega
 
 
@@ -149,3 +151,49 @@ def reduced_jacobian(t, x0, basis, system, omega):
     reduced = left_inverse(basis) @ applied
     leak = applied - basis @ reduced
     return reduced, jnp.linalg.norm(leak) / jnp.linalg.norm(applied)
+
+
+def _chain_weights(x, w, l0, ea):
+    """``|K_e| (w_a + w_b)`` at both ends of a chain's elements, ``(fa, fb)`` (1, t, e).
+
+    ``x`` (3, t, e+1) node positions m, ``w`` (1, t, e+1) node weights, ``l0``
+    (t, e) m, ``ea`` N. ``|K_e|`` (N/m) is the spectral norm of the element's
+    3 x 3 tangent stiffness ``N / l0 I + EA / l0^3 d d^T``, ``EA (1 + 3 eps) / l0``
+    taut, taken taut whatever its strain: ``(1 + 3 max(eps, 0)) EA / l0``.
+    """
+    xa, xb = ends(x)
+    k = (1.0 + 3.0 * jnp.maximum(tether.strain(xa, xb, l0), 0.0)) * ea / l0
+    wa, wb = ends(w)
+    f = k[None] * (wa + wb)
+    return f, f
+
+
+def frequency_bound(system, q):
+    """An upper bound (rad/s) on the fastest natural frequency of the sail's tethers at positions ``q`` (3, n) m.
+
+    The modes solve ``K x = w^2 M x`` (``K`` the tethers' tangent stiffness,
+    ``M`` the mass matrix with the hub, the point masses and every element's
+    own mass). With ``r_i = sum_j |M^-1_ij|`` (1/kg), ``D = diag(1 / r) <= M``
+    (``diag(r) - M^-1`` is diagonally dominant), so ``w^2 <= lambda_max(D^-1/2 K D^-1/2)``,
+    which block Gershgorin bounds by ``max_i sqrt(r_i) sum_j |K_ij| sqrt(r_j)`` with
+    ``|K_ij|`` the norm of the 3 x 3 block: summed element by element, each
+    element's ``|K_e|`` (:func:`_chain_weights`) and the anchors' coefficients in
+    absolute value. The hub's constraints only lower the frequencies.
+
+    It is as tight as the elements' own bound (Irons') inside a uniform
+    chain, ``sqrt(c EA / (rho l0^2))`` (``c = 12`` consistent, ``4`` lumped),
+    and follows the point masses where they are what bounds the mode (a
+    short element carrying a remote unit). Tension stiffens an element by ~3
+    strains; a tension that grows later in a run is not in it. Not for
+    deploying sails or cut tethers, whose elements change.
+    """
+    s = system.structure
+    weights = jnp.sqrt(jnp.sum(jnp.abs(system.mass_inv), axis=1))[None]  # (1, n) sqrt(1/kg)
+    coeffs = jnp.abs(system.anchor_coeffs)
+    _, x_main, x_aux = nodes(q, s, system.anchor_coeffs)
+    _, w_main, w_aux = nodes(weights, s, coeffs)
+    f_main = chain_forces(*_chain_weights(x_main, w_main, system.l0_main, system.ea_main))
+    f_aux = (chain_forces(*_chain_weights(x_aux, w_aux, system.l0_aux, system.ea_aux)) if s.aux
+             else jnp.zeros_like(w_aux))
+    rows = weights * scatter(jnp.zeros((1, 4)), f_main, f_aux, s, coeffs)
+    return jnp.sqrt(jnp.max(rows))

@@ -30,6 +30,7 @@ from .._runtime.compat import input_checks_as_nan
 from . import rk4, rosenbrock
 from ..config import SCHEMA, SOLVER_CLASSES, default_config, solver_choice
 from .._model.dynamics import State, project, taut, vector_field
+from .._model.linear import frequency_bound
 from .._model.observables import observe
 
 SOLVERS = {name: next(getattr(m, cls) for m in (rk4, rosenbrock, diffrax) if hasattr(m, cls))
@@ -214,6 +215,35 @@ def jump_times(structure, params):
     return jnp.sort(jnp.concatenate([jnp.ravel(params.control_start), jnp.ravel(stop)]))
 
 
+def step_limit(method: str, system, q0):
+    """The largest step (s) the adaptive controller may propose for ``method`` from positions ``q0`` (3, n) m, or None.
+
+    RK4 (what ``auto`` picks where the axial waves are not excited) steps at
+    its stability limit there; a controller free to propose a step past it
+    has the step rejected (a face-on sail: one step in four). The limit is
+    0.99 of RK4's reach over ``|lambda|``, the fastest mode's eigenvalue,
+    from the bound ``w`` of :func:`~esail_jax._model.linear.frequency_bound`:
+    with Kelvin-Voigt damping ``tau`` (s) proportional to the stiffness each
+    mode has ``lambda^2 + tau w^2 lambda + w^2 = 0``, so ``|lambda| = w`` while
+    ``tau w <= 2`` and the larger real root beyond; the reach is
+    :data:`~esail_jax._solvers.rk4.IMAGINARY_LIMIT` undamped and
+    :data:`~esail_jax._solvers.rk4.HALF_DISK_LIMIT` damped. The bound lies 2-8 %
+    above the Jacobian's fastest mode, so the limit is never past the true
+    one. None for other methods, a deployment and a sail with a cut tether
+    (their elements change during the run).
+    """
+    s = system.structure
+    if method != "rk4" or s.deployment or s.cuts:
+        return None
+    p = system.params
+    w, tau = jax.lax.stop_gradient((frequency_bound(system, q0),
+                                    jnp.maximum(p.main_damping, p.aux_damping if s.aux else 0.0)))
+    overdamped = 0.5 * (tau * w**2 + jnp.sqrt(jnp.maximum((tau * w**2) ** 2 - 4.0 * w**2, 0.0)))
+    fastest = jnp.where(tau * w > 2.0, overdamped, w)
+    reach = jnp.where(tau > 0, rk4.HALF_DISK_LIMIT, rk4.IMAGINARY_LIMIT)
+    return 0.99 * reach / fastest
+
+
 # --------------------------------------------------------------------------
 # The projected step
 
@@ -326,6 +356,7 @@ def integrate(
     stop_on_nonfinite: bool = True,
     linearisation: rosenbrock.Linearisation | None = None,
     switches: Callable | None = None,
+    dtmax=None,
 ) -> Solution:
     """One ``diffeqsolve`` from ``t0`` to ``t1`` (s), saving ``observe_fn(t, y, args)`` at ``ts`` (:func:`observe_saved`).
 
@@ -344,6 +375,7 @@ def integrate(
             (default :data:`esail_jax._solvers.rosenbrock.TETHERS`, for a single System; unused by explicit methods).
         switches: a module-level ``(t, y, args) -> bool array`` whose changes between
             accepted steps are counted (:func:`stepper`, :attr:`Solution.crossings`).
+        dtmax: the largest step (s) the adaptive controller may propose (:func:`step_limit`; None: any).
 
     With ``options.interruptible`` (sweeps and tuning, whose solves are not
     split in segments) the solve asks the host every :data:`WATCH_EVERY`
@@ -356,7 +388,7 @@ def integrate(
     """
     if options.adaptive:
         kw = {} if norm is None else {"norm": norm}
-        controller = diffrax.PIDController(rtol=controls.rtol, atol=controls.atol, jump_ts=jumps, **kw)
+        controller = diffrax.PIDController(rtol=controls.rtol, atol=controls.atol, jump_ts=jumps, dtmax=dtmax, **kw)
     else:
         controller = diffrax.ConstantStepSize()
     saveat = diffrax.SaveAt(subs=[diffrax.SubSaveAt(ts=ts), diffrax.SubSaveAt(t1=True)],
@@ -419,7 +451,8 @@ def integrate_system(system, y0, t0, t1, ts, *, options: SolverOptions, controls
     jumps = jump_times(system.structure, system.params) if options.adaptive else None
     return integrate(vector_field, y0, system, t0, t1, ts, _observe_projected,
                      options=options, controls=controls, jumps=jumps,
-                     switches=taut if options.count_slack else None)
+                     switches=taut if options.count_slack else None,
+                     dtmax=step_limit(options.method, system, y0.q) if options.adaptive else None)
 
 
 # --------------------------------------------------------------------------

@@ -45,3 +45,14 @@ class RK4(diffrax.AbstractERK):
 
 
 eqxi.doc_remove_args("scan_kind")(RK4.__init__)
+
+
+IMAGINARY_LIMIT = 2.0 * np.sqrt(2.0)
+"""How far up the imaginary axis RK4's stability region reaches: ``|R(iy)| <= 1`` for ``y <= 2 sqrt 2``
+(``|R(iy)|^2 = 1 - y^6 / 72 + y^8 / 576``). Beyond it an undamped mode grows (1.5x per step at
+``y = 3``), and the step-size controller rejects the step."""
+
+HALF_DISK_LIMIT = 2.6156
+"""The radius of the largest half-disk of the left half-plane inside RK4's stability region (its
+boundary comes closest to the origin at 122.7 deg, 2.61559): where damping moves the modes off the
+imaginary axis, a step with ``h |lambda| <= 2.6156`` is stable whatever their angle."""

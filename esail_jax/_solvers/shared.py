@@ -21,7 +21,7 @@ from .._model.dynamics import project, vector_field
 from .._model.observables import observe
 from .._model.system import assemble
 from . import rosenbrock
-from .integrate import STATUS, integrate, jump_times, outcome
+from .integrate import STATUS, integrate, jump_times, outcome, step_limit
 
 __all__ = ["KILL_FLOOR", "freeze_or_project", "solve_shared"]
 
@@ -133,11 +133,14 @@ def solve_shared(structure, options, params, controls, ts, state0):
     size = jax.tree.leaves(params)[0].shape[0]
     shared = jax.tree.map(lambda x: x[0], controls)  # the members share duration, dt0 and tolerances
     duration = shared.duration
+    limits = (jax.vmap(lambda system, q: step_limit(options.method, system, q))(systems, state0.q)
+              if options.adaptive else None)  # None, or each member's (B,) s
     sol = integrate(
         _shared_field, (state0, jnp.full((size,), jnp.inf)), (systems, KILL_FLOOR * duration),
         0.0, duration, ts, _observe_block, options=options, controls=shared,
         jumps=jump_times(structure, params) if options.adaptive else None,
         after=freeze_or_project, norm=_shared_norm, stop_on_nonfinite=False, linearisation=_SHARED_W,
+        dtmax=None if limits is None else jnp.min(limits),
     )
     obs = {k: jnp.moveaxis(v, 0, 1) for k, v in sol.observables.items()}
     t_dead = sol.final[1]
