@@ -720,10 +720,13 @@ def test_assembled_mass_matrix_spd(assembled):
     "structure",
     [Structure(count=4, main_elements=3, aux_elements=2), Structure(count=3, main_elements=1, aux_elements=1),
      Structure(count=5, main_elements=6, aux=False), Structure(count=4, main_elements=4, aux_elements=3,
-     main_lumped=True, aux_lumped=True), Structure(count=6, main_elements=2, aux_elements=4, main_lumped=True)],
+     main_lumped=True, aux_lumped=True), Structure(count=6, main_elements=2, aux_elements=4, main_lumped=True),
+     Structure(count=3, main_elements=5, aux=False, main_lumped=True)],
 )
 def test_mass_solve_matches_dense(structure):
-    """The mass solve equals the dense solve (condition ~1e6: 1e-9 relative)."""
+    """The mass solve equals the dense solve (condition ~1e6: 1e-9 relative); on the lumped sails it
+    takes the hub block and the diagonal only (``mass.block_diagonal``), so the dense ``M`` must
+    have nothing outside them."""
     sysm = _assemble(structure, Params())
     mass = dense_mass(sysm)
     f = np.random.default_rng(0).normal(size=(3, structure.n_points))

@@ -16,7 +16,7 @@ from .faults import dormant, element_ends, gather_forces
 from .gather import chain_forces, cut_points, nodes, scatter
 from .smallops import small_matmul
 
-__all__ = ["MassParts", "chain_mass_action", "element_mass_action", "element_masses",
+__all__ = ["MassParts", "block_diagonal", "chain_mass_action", "element_mass_action", "element_masses",
            "finish_solve", "first_moments", "hub_block", "hub_rows", "main_mass_action", "mass_action", "mass_solve", "mode_count",
            "split_solve"]
 
@@ -138,15 +138,29 @@ def _moving_part(system, projected):
     return (projected * _mode_weights(system)) @ system.mass_modes.T
 
 
+def block_diagonal(structure):
+    """Whether ``M`` is the hub's 4 x 4 block beside a diagonal: every tether of a standing sail without
+    cuts lumped (the anchors' lumped masses fall in the hub block, every other node's on the diagonal)."""
+    s = structure
+    return s.main_lumped and (s.aux_lumped or not s.aux) and not s.deployment and not s.cuts
+
+
 def split_solve(system, f):
     """``M^-1 f`` (k, n) and its hub columns (k, 4), from which a hub force ``g`` is found (:func:`finish_solve`).
 
-    A deploying sail's ``M(t)^-1 = M0^-1 + V_r diag(w) V_r^T``: the dense
-    inverse at the segment's start and the ``r`` modes of ``M1`` (few: only
-    the root, the remote-unit and the aux end elements change mass), so one
-    dense product and two thin ones.
+    A dense product with the inverse; where every tether is lumped
+    (:func:`block_diagonal`), the hub block's product and a division
+    (O(n) against O(n^2): 12 x 20 lumped elements, 244 coordinates). A
+    deploying sail's ``M(t)^-1 = M0^-1 + V_r diag(w) V_r^T``: the inverse at
+    the segment's start and the ``r`` modes of ``M1`` (few: only the root,
+    the remote-unit and the aux end elements change mass), so two thin
+    products more.
     """
-    part = f @ system.mass_inv
+    if block_diagonal(system.structure):
+        inv = system.mass_inv
+        part = jnp.concatenate([small_matmul(f[:, :4], inv[:4, :4]), f[:, 4:] * jnp.diagonal(inv)[4:]], axis=1)
+    else:
+        part = f @ system.mass_inv
     if system.mass_modes.shape[1]:  # a standing sail has none
         part = part + _moving_part(system, f @ system.mass_modes)
     return part, part[:, :4]
