@@ -11,7 +11,6 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-import esail_jax as es
 from esail_jax._solvers.rk4 import RK4
 from test_rosenbrock import _oscillator  # the driven van der Pol oscillator the W-methods' order test uses
 
@@ -82,23 +81,3 @@ def test_imaginary_axis_stability_limit(z, bounded):
     amplitude = float(jnp.linalg.norm(sol.ys[-1]))
     assert (amplitude <= 1.0) if bounded else (amplitude > 1e10), amplitude
 
-
-def _face_on(**overrides):
-    """4 face-on tethers of 8 elements with the ring, 600 s from the spinning equilibrium (the default config's
-    method, RK4, and tolerance otherwise)."""
-    return es.default_config().replace(**{
-        "main_tether.count": 4, "main_tether.elements": 8, "aux_tether.elements": 2,
-        "output.duration": 600.0, "output.save_interval": 10.0, "output.progress": False, **overrides})
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("damping", [0.0, 0.5])
-def test_rk4_at_its_stability_limit_rejects_few_steps(damping):
-    """A face-on sail from the equilibrium steps at RK4's stability limit (``integrate.step_limit``): under
-    2 % of its steps are rejected over 600 s (measured 11 of 3 052 undamped). A controller free to propose
-    steps past the limit had 690 of 3 624 rejected, as each step it grew past the limit was. Damped
-    (0.5 s: the fastest mode overdamped, ``tau w = 7``) the limit is set by the real eigenvalue."""
-    ds = es.simulate(_face_on(**{"main_tether.damping": damping, "aux_tether.damping": damping}))
-    assert ds.attrs["method"] == "rk4" and ds.attrs["status"] == "ok"
-    assert ds.attrs["num_rejected_steps"] < 0.02 * ds.attrs["num_steps"], (
-        ds.attrs["num_rejected_steps"], ds.attrs["num_steps"])

@@ -84,3 +84,27 @@ def test_default_keeps_the_ringing_energy_that_rk4_loses():
              (("auto", auto), ("rk4", rk4))}
     assert drift["auto"] < 1e-9, drift
     assert drift["rk4"] > 3e-8, drift
+
+
+def _face_on(**overrides):
+    """4 face-on tethers of 8 elements with the ring, 600 s from the spinning equilibrium (the default
+    config's tolerance otherwise)."""
+    return es.default_config().replace(**{
+        "main_tether.count": 4, "main_tether.elements": 8, "aux_tether.elements": 2,
+        "output.duration": 600.0, "output.save_interval": 10.0, "output.progress": False, **overrides})
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("method", ["rk4", "dopri8"])
+@pytest.mark.parametrize("damping", [0.0, 0.5])
+def test_at_the_stability_limit_few_steps_are_rejected(method, damping):
+    """A face-on sail from the equilibrium steps at the method's stability limit
+    (``integrate.step_limit``): under 2 % of its steps are rejected over 600 s. Measured, limited
+    against free: RK4 3 052 steps (11 rejected) against 3 624 (690), Dopri8 2 300 (0) against 2 658
+    (458); with damping 0.5 s (the fastest mode overdamped, ``tau w = 7``: its real root sets the
+    limit) RK4 20 986 (0) against 22 469 (3 715), Dopri8 11 315 (0) against 13 157 (3 074)."""
+    ds = es.simulate(_face_on(**{"solver.method": method, "main_tether.damping": damping,
+                                 "aux_tether.damping": damping}))
+    assert ds.attrs["method"] == method and ds.attrs["status"] == "ok"
+    assert ds.attrs["num_rejected_steps"] < 0.02 * ds.attrs["num_steps"], (
+        ds.attrs["num_rejected_steps"], ds.attrs["num_steps"])

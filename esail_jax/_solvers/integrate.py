@@ -215,33 +215,44 @@ def jump_times(structure, params):
     return jnp.sort(jnp.concatenate([jnp.ravel(params.control_start), jnp.ravel(stop)]))
 
 
+REACH = {"rk4": (rk4.IMAGINARY_LIMIT, rk4.HALF_DISK_LIMIT, rk4.REAL_LIMIT), "dopri8": (3.7020, 3.7020, 5.1666)}
+"""How far the stability region of each method ``auto`` picks reaches: up the imaginary axis, the
+radius of the largest half-disk of the left half-plane inside it, and along the negative real axis.
+Dopri8's (``|R| - 1 < 1e-6``, from diffrax's tableau) comes closest to the origin on the imaginary axis."""
+
+
 def step_limit(method: str, system, q0):
     """The largest step (s) the adaptive controller may propose for ``method`` from positions ``q0`` (3, n) m, or None.
 
-    RK4 (what ``auto`` picks where the axial waves are not excited) steps at
-    its stability limit there; a controller free to propose a step past it
-    has the step rejected (a face-on sail: one step in four). The limit is
-    0.99 of RK4's reach over ``|lambda|``, the fastest mode's eigenvalue,
-    from the bound ``w`` of :func:`~esail_jax._model.linear.frequency_bound`:
-    with Kelvin-Voigt damping ``tau`` (s) proportional to the stiffness each
-    mode has ``lambda^2 + tau w^2 lambda + w^2 = 0``, so ``|lambda| = w`` while
-    ``tau w <= 2`` and the larger real root beyond; the reach is
-    :data:`~esail_jax._solvers.rk4.IMAGINARY_LIMIT` undamped and
-    :data:`~esail_jax._solvers.rk4.HALF_DISK_LIMIT` damped. The bound lies 2-8 %
-    above the Jacobian's fastest mode, so the limit is never past the true
-    one. None for other methods, a deployment and a sail with a cut tether
-    (their elements change during the run).
+    Where the axial modes are not excited (the spinning equilibrium) RK4 and
+    Dopri8 step at their stability limits; a controller free to propose a
+    step past it has the step rejected (a face-on sail under RK4: one step
+    in four; the 10 km hub-control sail under Dopri8: one in five). The
+    limit is 0.99 of the step that keeps every mode inside the method's
+    :data:`REACH`, from the bound ``w`` (rad/s) of
+    :func:`~esail_jax._model.linear.frequency_bound` on the fastest mode. With
+    Kelvin-Voigt damping ``tau`` (s) proportional to the stiffness a mode of
+    frequency ``v`` has ``lambda^2 + tau v^2 lambda + v^2 = 0``: ``|lambda| = v``
+    while ``tau v <= 2`` (within the half-disk's reach; on the imaginary
+    axis undamped), real beyond, the larger root up to that of ``w`` (within
+    the real axis's reach). The bound lies 2-8 % above the Jacobian's
+    fastest mode, so the limit is never past the true one. None for other
+    methods, a deployment and a sail with a cut tether (their elements
+    change during the run).
     """
     s = system.structure
-    if method != "rk4" or s.deployment or s.cuts:
+    if method not in REACH or s.deployment or s.cuts:
         return None
     p = system.params
     w, tau = jax.lax.stop_gradient((frequency_bound(system, q0),
                                     jnp.maximum(p.main_damping, p.aux_damping if s.aux else 0.0)))
-    overdamped = 0.5 * (tau * w**2 + jnp.sqrt(jnp.maximum((tau * w**2) ** 2 - 4.0 * w**2, 0.0)))
-    fastest = jnp.where(tau * w > 2.0, overdamped, w)
-    reach = jnp.where(tau > 0, rk4.HALF_DISK_LIMIT, rk4.IMAGINARY_LIMIT)
-    return 0.99 * reach / fastest
+    imaginary, disk, real = REACH[method]
+    damped = tau > 0
+    complex_fastest = jnp.minimum(w, jnp.where(damped, 2.0 / jnp.where(damped, tau, 1.0), w))
+    limit = jnp.where(damped, disk, imaginary) / complex_fastest
+    root = 0.5 * (tau * w**2 + jnp.sqrt(jnp.maximum((tau * w**2) ** 2 - 4.0 * w**2, 0.0)))
+    limit = jnp.where(tau * w > 2.0, jnp.minimum(limit, real / jnp.where(tau * w > 2.0, root, 1.0)), limit)
+    return 0.99 * limit
 
 
 # --------------------------------------------------------------------------

@@ -56,3 +56,6 @@ HALF_DISK_LIMIT = 2.6156
 """The radius of the largest half-disk of the left half-plane inside RK4's stability region (its
 boundary comes closest to the origin at 122.7 deg, 2.61559): where damping moves the modes off the
 imaginary axis, a step with ``h |lambda| <= 2.6156`` is stable whatever their angle."""
+
+REAL_LIMIT = 2.7853
+"""How far along the negative real axis RK4's stability region reaches (``R(-2.78529) = 1``)."""
