@@ -24,7 +24,7 @@ What it measures:
 1. **Accuracy.** Each code against a tight reference of its own model: esail_jax Dopri8 at
    rtol = atol = ``--reference-rtol`` (1e-12), Exudyn fixed-step RK44 at ``--exudyn-reference``
    steps per second (default 8x the finest candidate: 1024). The worst difference of each series
-   over the first :data:`WINDOW` s (600; the contract: :data:`CONTRACT` = 1e-3 of the series'
+   over the first :data:`WINDOW` s (600, or ``--window``; the contract: :data:`CONTRACT` = 1e-3 of the series'
    swing in the reference there, as ``bench_core.py``) and over the whole run, and the last save
    before it exceeds 1e-3 of the swing over the run. And the two references against each other.
    The four tethers start identical, but the symmetric spin is unstable: their spread grows from
@@ -63,7 +63,7 @@ larger case's Exudyn reference alone about 6 minutes (0.34 ms per RK44 step).
     pip install -e ".[bench]"
     python benchmarks/bench_exudyn.py                        # 4 x 8 elements, 2000 s, 5 repeats
     python benchmarks/bench_exudyn.py --repeats 1
-    python benchmarks/bench_exudyn.py --tethers 12 --elements 20 --duration 1000   # the larger case
+    python benchmarks/bench_exudyn.py --tethers 12 --elements 20 --duration 1000 --window 250 --esail-steps 64,128  # 12 x 20
 """
 
 import argparse
@@ -97,7 +97,8 @@ CONTRACT = 1e-3
 """The accuracy contract: each saved series within this fraction of its swing in the reference."""
 
 WINDOW = 600.0
-"""s: the contract's window, from the start."""
+"""s: the contract's window, from the start (``--window``: shorter where the references part sooner,
+as on 12 x 20 elements, whose symmetric spin parts them after ~280 s)."""
 
 ROTATIONS = ("rxyz", "rotvec", "ep")
 """The Exudyn hub node's rotation parameters: Tait-Bryan angles (``NodeRigidBodyRxyz``; singular only
@@ -590,6 +591,8 @@ def main():
     ap.add_argument("--duration", type=float, default=2000.0, help="simulated seconds")
     ap.add_argument("--save-interval", type=float, default=1.0, help="s between saved samples")
     ap.add_argument("--repeats", type=int, default=5, help="timed repeats of each setting")
+    ap.add_argument("--window", type=float, default=WINDOW,
+                    help="s from the start over which the contract is judged (before the references part)")
     ap.add_argument("--rtols", default="1e-5,1e-6,1e-7,1e-8,1e-9,1e-10",
                     help="esail_jax rtol = atol tried, loosest first, until one meets the contract")
     ap.add_argument("--esail-steps", default="8,16,32,64",
@@ -630,7 +633,7 @@ def main():
     start = store / f"start-{tag}.npz"
     export_start(cfg, start)
     ru_mass = np.load(start)["ru_mass"]
-    window = min(WINDOW, args.duration)
+    window = min(args.window, args.duration)
     lines = [
         f"# esail_jax beside Exudyn, {date.today().isoformat()}, {platform.machine()} {platform.processor() or ''}".rstrip()
         + f", {os.cpu_count()} cores",
@@ -661,11 +664,11 @@ def main():
         "| within 1e-3 until (s) |",
         "| --- | --- | --- | --- | --- |",
     ]
-    first, whole = differences(ref_x, ref_e, times, WINDOW), differences(ref_x, ref_e, times)
+    first, whole = differences(ref_x, ref_e, times, window), differences(ref_x, ref_e, times)
     for name in SERIES:
         lines.append(f"| {name} | {first[name]:.1e} | {whole[name]:.1e} | {held_until(ref_x, ref_e, times, [name], 1e-6):g} "
                      f"| {held_until(ref_x, ref_e, times, [name]):g} |")
-    growth = spread_growth(ref_e, times, [100.0, 300.0, WINDOW, 1000.0, float(times[-1])])
+    growth = spread_growth(ref_e, times, sorted({100.0, 300.0, window, 1000.0, float(times[-1])}))
     lines += ["", "Spread (max - min) of the tethers' root tensions in esail_jax's reference, N, up to t = "
               + ", ".join(f"{t:g} s: {v:.1e}" for t, v in growth.items())
               + " (identical tethers at the start: where the spread has grown from round-off, each run's "
@@ -686,7 +689,7 @@ def main():
     ]
 
     def row(code, label, count, run, ref):
-        errs = differences(run, ref, times, WINDOW)
+        errs = differences(run, ref, times, window)
         ok = max(errs.values()) <= CONTRACT
         lines.append(f"| {code} | {label} | {count} | {worst(errs)} | {worst(differences(run, ref, times))} "
                      f"| {held_until(run, ref, times):g} | {'meets' if ok else 'fails'} |")
