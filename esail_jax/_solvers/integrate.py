@@ -247,12 +247,11 @@ def step_limit(method: str, system, q0):
     w, tau = jax.lax.stop_gradient((frequency_bound(system, q0),
                                     jnp.maximum(p.main_damping, p.aux_damping if s.aux else 0.0)))
     imaginary, disk, real = REACH[method]
-    damped = tau > 0
-    complex_fastest = jnp.minimum(w, jnp.where(damped, 2.0 / jnp.where(damped, tau, 1.0), w))
-    limit = jnp.where(damped, disk, imaginary) / complex_fastest
-    root = 0.5 * (tau * w**2 + jnp.sqrt(jnp.maximum((tau * w**2) ** 2 - 4.0 * w**2, 0.0)))
-    limit = jnp.where(tau * w > 2.0, jnp.minimum(limit, real / jnp.where(tau * w > 2.0, root, 1.0)), limit)
-    return 0.99 * limit
+    damped, overdamped = tau > 0, tau * w > 2.0
+    oscillating = jnp.where(damped, disk / jnp.minimum(w, 2.0 / jnp.where(damped, tau, 1.0)), imaginary / w)
+    root = 0.5 * (tau * w**2 + jnp.sqrt(jnp.maximum((tau * w**2) ** 2 - 4.0 * w**2, 0.0)))  # 1/s
+    decaying = jnp.where(overdamped, real / jnp.where(overdamped, root, 1.0), jnp.inf)
+    return 0.99 * jnp.minimum(oscillating, decaying)
 
 
 # --------------------------------------------------------------------------
