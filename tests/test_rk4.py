@@ -80,4 +80,3 @@ def test_imaginary_axis_stability_limit(z, bounded):
                               jnp.array([1.0, 0.0]), stepsize_controller=diffrax.ConstantStepSize(), max_steps=1001)
     amplitude = float(jnp.linalg.norm(sol.ys[-1]))
     assert (amplitude <= 1.0) if bounded else (amplitude > 1e10), amplitude
-
