@@ -227,7 +227,7 @@ def step_limit(method: str, system, q0):
     Where the axial modes are not excited (the spinning equilibrium) RK4 and
     Dopri8 step at their stability limits; a controller free to propose a
     step past it has the step rejected (a face-on sail under RK4: one step
-    in four; the 10 km hub-control sail under Dopri8: one in five). The
+    in four; the 10 km hub-control sail under Dopri8: one in seven over 10 h). The
     limit is 0.99 of the step that keeps every mode inside the method's
     :data:`REACH`, from the bound ``w`` (rad/s) of
     :func:`~esail_jax._model.linear.frequency_bound` on the fastest mode. With
