@@ -11,6 +11,9 @@ import scipy.optimize
 
 import esail_jax as es
 from esail_jax.cli import main as cli_main
+from esail_jax._model.linear import frequency_bound
+from esail_jax._model.model import model_from_config
+from esail_jax._model.system import assemble
 
 # 12 tethers of 2 elements, no ring, no thrust: the paper's tethers, remote units and hub, cheap
 SMALL = {"main_tether.elements": 2, "aux_tether.enabled": False, "environment.thrust": False}
@@ -308,10 +311,6 @@ def test_the_frequency_bound_is_above_the_fastest_mode_and_close_to_it(case):
     eigenvalues at the equilibrium, thrust and gravity off): never below it (a step past the true limit
     grows the mode), and within 10 % above (measured 2-8 %; the paper's sail 3.5 %). The element bound
     alone (Irons') was 400x too high on the one-element tethers, whose remote units bound the mode."""
-    from esail_jax._model.linear import frequency_bound
-    from esail_jax._model.model import model_from_config
-    from esail_jax._model.system import assemble
-
     cfg = es.default_config().replace(**{"environment.thrust": False, "environment.gravity": False, **BOUNDED[case]})
     fastest = float(es.modes(cfg).frequency.max())
     model = model_from_config(cfg)

@@ -158,8 +158,9 @@ def _chain_weights(x, w, l0, ea):
 
     ``x`` (3, t, e+1) node positions m, ``w`` (1, t, e+1) node weights, ``l0``
     (t, e) m, ``ea`` N. ``|K_e|`` (N/m) is the spectral norm of the element's
-    3 x 3 tangent stiffness ``N / l0 I + EA / l0^3 d d^T``, ``EA (1 + 3 eps) / l0``
-    taut, taken taut whatever its strain: ``(1 + 3 max(eps, 0)) EA / l0``.
+    3 x 3 tangent stiffness (:func:`~esail_jax._model.tether.tangent_stiffness`,
+    ``N / l0 I + EA / l0^3 d d^T``), ``EA (1 + 3 eps) / l0`` taut, in closed form and
+    taken taut whatever its strain: ``(1 + 3 max(eps, 0)) EA / l0``.
     """
     xa, xb = ends(x)
     k = (1.0 + 3.0 * jnp.maximum(tether.strain(xa, xb, l0), 0.0)) * ea / l0

@@ -385,7 +385,8 @@ def integrate(
             (default :data:`esail_jax._solvers.rosenbrock.TETHERS`, for a single System; unused by explicit methods).
         switches: a module-level ``(t, y, args) -> bool array`` whose changes between
             accepted steps are counted (:func:`stepper`, :attr:`Solution.crossings`).
-        dtmax: the largest step (s) the adaptive controller may propose (:func:`step_limit`; None: any).
+        dtmax: the largest step (s) the adaptive controller may propose (:func:`step_limit`; None: any;
+            unused by fixed steps).
 
     With ``options.interruptible`` (sweeps and tuning, whose solves are not
     split in segments) the solve asks the host every :data:`WATCH_EVERY`
@@ -461,8 +462,7 @@ def integrate_system(system, y0, t0, t1, ts, *, options: SolverOptions, controls
     jumps = jump_times(system.structure, system.params) if options.adaptive else None
     return integrate(vector_field, y0, system, t0, t1, ts, _observe_projected,
                      options=options, controls=controls, jumps=jumps,
-                     switches=taut if options.count_slack else None,
-                     dtmax=step_limit(options.method, system, y0.q) if options.adaptive else None)
+                     switches=taut if options.count_slack else None, dtmax=step_limit(options.method, system, y0.q))
 
 
 # --------------------------------------------------------------------------

@@ -133,8 +133,7 @@ def solve_shared(structure, options, params, controls, ts, state0):
     size = jax.tree.leaves(params)[0].shape[0]
     shared = jax.tree.map(lambda x: x[0], controls)  # the members share duration, dt0 and tolerances
     duration = shared.duration
-    limits = (jax.vmap(lambda system, q: step_limit(options.method, system, q))(systems, state0.q)
-              if options.adaptive else None)  # None, or each member's (B,) s
+    limits = jax.vmap(lambda system, q: step_limit(options.method, system, q))(systems, state0.q)  # None, or (B,) s
     sol = integrate(
         _shared_field, (state0, jnp.full((size,), jnp.inf)), (systems, KILL_FLOOR * duration),
         0.0, duration, ts, _observe_block, options=options, controls=shared,
