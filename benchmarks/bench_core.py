@@ -17,6 +17,7 @@ median of ``--repeats`` runs after compilation.
 
     python benchmarks/bench_core.py                                  # 15 h paper case (long on 2 cores)
     python benchmarks/bench_core.py --duration 300 --start equilibrium
+    python benchmarks/bench_core.py --duration 600 --start equilibrium --methods rk4@0.15,ros34pw3@0.25  # fixed steps
 """
 
 import argparse
@@ -52,6 +53,16 @@ def paper_case(duration, elements, **extra):
         "output.progress": False,
         **extra,
     })
+
+
+def solver_setting(item):
+    """The ``[solver]`` keys of a ``--methods`` item: ``method:rtol`` (adaptive, atol = rtol) or ``method@h``
+    (fixed steps of ``h`` s)."""
+    if "@" in item:
+        method, h = item.split("@")
+        return {"solver.method": method, "solver.adaptive": False, "solver.dt0": float(h)}
+    method, rtol = item.split(":")
+    return {"solver.method": method, "solver.rtol": float(rtol), "solver.atol": float(rtol)}
 
 
 def timed_solve(cfg):
@@ -143,7 +154,7 @@ def main():
     ap.add_argument("--elements", type=int, default=10, help="main-tether elements of the paper case")
     ap.add_argument("--start", default="unstretched", choices=("unstretched", "equilibrium"))
     ap.add_argument("--methods", default="rk4:1e-8,rk4:1e-7,dopri8:1e-8,bosh3:1e-8,tsit5:1e-8,ros34pw2:1e-7,ros34pw2:3e-8",
-                    help="comma-separated method:rtol (atol = rtol)")
+                    help="comma-separated method:rtol (adaptive, atol = rtol) or method@h (fixed steps of h s)")
     ap.add_argument("--reference-rtol", type=float, default=1e-10, help="Dopri8 reference (0: no accuracy columns)")
     ap.add_argument("--steps", type=int, default=200, help="fixed steps per cost-per-step sample")
     ap.add_argument("--repeats", type=int, default=5)
@@ -155,7 +166,7 @@ def main():
     lines += [
         f"## paper case: 12 main + 12 aux tethers, {args.elements} elements, alpha 30 deg, Type II, thrust on, "
         f"{args.start} start, {args.duration:g} s",
-        f"{'method':>9} {'rtol':>6} {'compile s':>9} {'wall s':>8} {'steps':>8} {'rejected':>8} {'ms/step':>8} "
+        f"{'method':>9} {'rtol, h':>7} {'compile s':>9} {'wall s':>8} {'steps':>8} {'rejected':>8} {'ms/step':>8} "
         f"{'sim s/wall s':>12} {'RSS MiB':>8}  max error / swing over 600 s; relative error of the run's means "
         f"({', '.join(SERIES)})",
     ]
@@ -170,9 +181,8 @@ def main():
         lines.append(f"reference: dopri8 at rtol {args.reference_rtol:g}: {ref_s:.1f} s, {int(sol.stats['num_steps'])} steps")
         print(lines[-1], flush=True)
     for item in args.methods.split(","):
-        method, rtol = item.split(":")
-        cfg = paper_case(args.duration, args.elements, **{"initial.state": args.start, "solver.method": method,
-                                                          "solver.rtol": float(rtol), "solver.atol": float(rtol)})
+        cfg = paper_case(args.duration, args.elements, **{"initial.state": args.start, **solver_setting(item)})
+        method, setting = item.replace("@", ":").split(":")
         compile_s, run_s, sol = timed_solve(cfg)
         steps, rejected = int(sol.stats["num_steps"]), int(sol.stats["num_rejected_steps"])
         peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
@@ -181,7 +191,8 @@ def main():
             acc = " ".join(f"{e:.1e}" for e in errors(sol.observables, ref, saved, 600.0).values())
             if args.duration > 600.0:
                 acc += "; means: " + " ".join(f"{e:.1e}" for e in mean_errors(sol.observables, ref).values())
-        lines.append(f"{method:>9} {float(rtol):>6.0e} {compile_s:>9.1f} {run_s:>8.1f} {steps:>8d} {rejected:>8d} "
+        setting = f"{float(setting):>6.0e}" if ":" in item else f"h={setting}"
+        lines.append(f"{method:>9} {setting:>7} {compile_s:>9.1f} {run_s:>8.1f} {steps:>8d} {rejected:>8d} "
                      f"{run_s / steps * 1e3:>8.2f} {args.duration / run_s:>12.1f} {peak:>8.0f}  {acc}")
         print(lines[-1], flush=True)
     rhs_us, w_us = kernel_costs(paper_case(args.duration, args.elements, **{"initial.state": args.start}), args.repeats)

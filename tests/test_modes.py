@@ -5,15 +5,22 @@ of a spinning tether with a tip mass, the hub-tilt stiffness ``k = m r T / 2``,
 a time-domain run, finite differences of the eigenvalues.
 """
 
+import equinox as eqx
+import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 import scipy.optimize
 
 import esail_jax as es
 from esail_jax.cli import main as cli_main
+from esail_jax._model.deployment import deployment_segments
+from esail_jax._model.dynamics import State, vector_field
 from esail_jax._model.linear import frequency_bound
 from esail_jax._model.model import model_from_config
 from esail_jax._model.system import assemble
+from esail_jax._solvers.integrate import step_limit
+from esail_jax._solvers.rk4 import IMAGINARY_LIMIT
 
 # 12 tethers of 2 elements, no ring, no thrust: the paper's tethers, remote units and hub, cheap
 SMALL = {"main_tether.elements": 2, "aux_tether.enabled": False, "environment.thrust": False}
@@ -316,3 +323,54 @@ def test_the_frequency_bound_is_above_the_fastest_mode_and_close_to_it(case):
     model = model_from_config(cfg)
     bound = float(frequency_bound(assemble(model.structure, model.params), es.start(model).q))
     assert fastest <= bound <= 1.1 * fastest, bound / fastest
+
+
+# deploying sails whose first phase has one or two elements out, consistent or lumped, with or without the ring
+DEPLOYING = {
+    "one element out": {"deployment.initial_length": 500.0},
+    "two elements out": {"deployment.initial_length": 1200.0},
+    "one out, lumped": {"deployment.initial_length": 600.0, "main_tether.mass_matrix": "lumped",
+                        "aux_tether.mass_matrix": "lumped"},
+    "one out, 20 kg units, no ring": {"deployment.initial_length": 700.0, "aux_tether.enabled": False,
+                                      "remote_unit.mass": 20.0},
+}
+
+
+def _fastest_eigenvalue(system, state, t):
+    """The largest ``|lambda|`` (1/s) of the vector field's Jacobian at ``state`` and ``t`` (s), on the full state."""
+    shape, n = state.q.shape, state.q.size
+
+    def field(x):
+        rate = vector_field(t, State(x[:n].reshape(shape), x[n:].reshape(shape)), system)
+        return jnp.concatenate([rate.q.ravel(), rate.qd.ravel()])
+
+    jacobian = jax.jacfwd(field)(jnp.concatenate([state.q.ravel(), state.qd.ravel()]))
+    return float(np.max(np.abs(np.linalg.eigvals(np.asarray(jacobian)))))
+
+
+@pytest.mark.slow
+def test_a_deploying_sails_step_limit_holds_through_its_first_phase():
+    """The step limit of a deploying sail (``integrate.step_limit`` over a phase between node releases,
+    from the bounds at its two ends) against the Jacobian's fastest eigenvalue at the phase's start,
+    middle and end, from the state the run reaches there: never past the true limit (the root element
+    lengthens and the remote units lose stowed aux tether while the reels pay out), and within 1.4x of
+    it at the start (measured 1.02-1.30x; one element of 500-700 m out, where the bound is loosest).
+    The constraint stabilisation is off, so that no eigenvalue is the constraints' (1/s)."""
+    for name, changes in DEPLOYING.items():
+        cfg = es.default_config().replace(**{
+            "deployment.enabled": True, "deployment.final_length": 2000.0, "main_tether.length": 2000.0,
+            "main_tether.count": 4, "main_tether.elements": 4, "aux_tether.elements": 2,
+            "environment.thrust": False, "environment.gravity": False, "solver.constraint_stabilization": 0.0,
+            "output.duration": 3000.0, "output.progress": False, **changes})
+        model = model_from_config(cfg)
+        y0 = es.start(model)
+        bounds, segments = deployment_segments(model.structure, model.params, model.controls.duration)
+        t1 = float(bounds[1])
+        system = assemble(model.structure, model.params, jax.tree.map(lambda x: x[0], segments))
+        limit = float(step_limit("rk4", system, y0.q, 0.0, t1))
+        fastest = []
+        for t in (0.0, 0.5 * t1, t1):
+            state = y0 if t == 0.0 else es.solve(eqx.tree_at(lambda m: m.controls.duration, model, t), y0).final
+            fastest.append(_fastest_eigenvalue(system, state, t))
+        assert max(fastest) * limit <= 0.99 * IMAGINARY_LIMIT, (name, fastest, limit)
+        assert 0.99 * IMAGINARY_LIMIT <= 1.4 * fastest[0] * limit, (name, fastest, limit)

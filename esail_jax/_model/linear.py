@@ -26,6 +26,7 @@ from . import tether
 from .dynamics import State, ends, vector_field
 from .gather import chain_forces, nodes, scatter
 from .initial import initial_omega
+from .mass import inverse
 
 
 def rotation(omega, t):
@@ -157,13 +158,16 @@ def _chain_weights(x, w, l0, ea):
     """``|K_e| (w_a + w_b)`` at both ends of a chain's elements, ``(fa, fb)`` (1, t, e).
 
     ``x`` (3, t, e+1) node positions m, ``w`` (1, t, e+1) node weights, ``l0``
-    (t, e) m, ``ea`` N. ``|K_e|`` (N/m) is the spectral norm of the element's
+    (t, e) m (0: an element still on a deploying sail's reel, which has no
+    stiffness), ``ea`` N. ``|K_e|`` (N/m) is the spectral norm of the element's
     3 x 3 tangent stiffness (:func:`~esail_jax._model.tether.tangent_stiffness`,
     ``N / l0 I + EA / l0^3 d d^T``), ``EA (1 + 3 eps) / l0`` taut, in closed form and
     taken taut whatever its strain: ``(1 + 3 max(eps, 0)) EA / l0``.
     """
     xa, xb = ends(x)
-    k = (1.0 + 3.0 * jnp.maximum(tether.strain(xa, xb, l0), 0.0)) * ea / l0
+    out = l0 > 0
+    length = jnp.where(out, l0, 1.0)
+    k = jnp.where(out, (1.0 + 3.0 * jnp.maximum(tether.strain(xa, xb, length), 0.0)) * ea / length, 0.0)
     wa, wb = ends(w)
     f = k[None] * (wa + wb)
     return f, f
@@ -185,16 +189,19 @@ def frequency_bound(system, q):
     chain, ``sqrt(c EA / (rho l0^2))`` (``c = 12`` consistent, ``4`` lumped),
     and follows the point masses where they are what bounds the mode (a
     short element carrying a remote unit). Tension stiffens an element by ~3
-    strains; a tension that grows later in a run is not in it. Not for
-    deploying sails or cut tethers, whose elements change.
+    strains; a tension that grows later in a run is not in it. A deploying
+    sail's is the bound at ``system.tau`` (:meth:`~esail_jax._model.system.System.at`):
+    its lengths and ``M(t)``, the nodes on the reels left out. Not for cut
+    tethers, whose pieces change.
     """
     s = system.structure
-    weights = jnp.sqrt(jnp.sum(jnp.abs(system.mass_inv), axis=1))[None]  # (1, n) sqrt(1/kg)
+    weights = jnp.sqrt(jnp.sum(jnp.abs(inverse(system)), axis=1))[None]  # (1, n) sqrt(1/kg)
     coeffs = jnp.abs(system.anchor_coeffs)
-    _, x_main, x_aux = nodes(q, s, system.anchor_coeffs)
-    _, w_main, w_aux = nodes(weights, s, coeffs)
+    active = system.active
+    _, x_main, x_aux = nodes(q, s, system.anchor_coeffs, active)
+    _, w_main, w_aux = nodes(weights, s, coeffs, active)
     f_main = chain_forces(*_chain_weights(x_main, w_main, system.l0_main, system.ea_main))
     f_aux = (chain_forces(*_chain_weights(x_aux, w_aux, system.l0_aux, system.ea_aux)) if s.aux
              else jnp.zeros_like(w_aux))
-    rows = weights * scatter(jnp.zeros((1, 4)), f_main, f_aux, s, coeffs)
+    rows = weights * scatter(jnp.zeros((1, 4)), f_main, f_aux, s, coeffs, active)
     return jnp.sqrt(jnp.max(rows))

@@ -17,7 +17,7 @@ from .gather import chain_forces, cut_points, nodes, scatter
 from .smallops import small_matmul
 
 __all__ = ["MassParts", "block_diagonal", "chain_mass_action", "element_mass_action", "element_masses",
-           "finish_solve", "first_moments", "hub_block", "hub_rows", "main_mass_action", "mass_action", "mass_solve", "mode_count",
+           "finish_solve", "first_moments", "hub_block", "hub_rows", "inverse", "main_mass_action", "mass_action", "mass_solve", "mode_count",
            "split_solve"]
 
 
@@ -169,6 +169,14 @@ def split_solve(system, f):
 def finish_solve(system, part, g=None):
     """``M^-1 (f - [g, 0])`` (k, n) from ``part = M^-1 f`` of :func:`split_solve`; ``g`` (k, 4) a hub force, or none."""
     return part if g is None else part - small_matmul(g, hub_rows(system))
+
+
+def inverse(system):
+    """``M^-1`` (n, n) 1/kg as a dense matrix (at ``system.tau`` for a deploying sail: with its moving part)."""
+    inv = system.mass_inv
+    if system.mass_modes.shape[1]:
+        inv = inv + _moving_part(system, system.mass_modes)
+    return inv
 
 
 def hub_rows(system):

@@ -221,31 +221,37 @@ radius of the largest half-disk of the left half-plane inside it, and along the 
 Dopri8's (``|R| - 1 < 1e-6``, from diffrax's tableau) comes closest to the origin on the imaginary axis."""
 
 
-def step_limit(method: str, system, q0):
-    """The largest step (s) the adaptive controller may propose for ``method`` from positions ``q0`` (3, n) m, or None.
+def step_limit(method: str, system, q0, t0=0.0, t1=0.0):
+    """The largest step (s) the adaptive controller may propose for ``method`` from ``t0`` to ``t1`` (s)
+    and positions ``q0`` (3, n) m, or None.
 
-    Where the axial modes are not excited (the spinning equilibrium) RK4 and
-    Dopri8 step at their stability limits; a controller free to propose a
-    step past it has the step rejected (a face-on sail under RK4: one step
-    in four; the 10 km hub-control sail under Dopri8: one in seven over 10 h). The
+    Where the axial modes are not excited (the spinning equilibrium, a
+    deploying sail between node releases) RK4 and Dopri8 step at their
+    stability limits; a controller free to propose a step past it has the
+    step rejected (a face-on sail under RK4: one step in four; the 10 km
+    hub-control sail under Dopri8: one in seven over 10 h; the paper's
+    deployment under Dopri8: one in five while the reels pay out). The
     limit is 0.99 of the step that keeps every mode inside the method's
     :data:`REACH`, from the bound ``w`` (rad/s) of
-    :func:`~esail_jax._model.linear.frequency_bound` on the fastest mode. With
-    Kelvin-Voigt damping ``tau`` (s) proportional to the stiffness a mode of
-    frequency ``v`` has ``lambda^2 + tau v^2 lambda + v^2 = 0``: ``|lambda| = v``
-    while ``tau v <= 2`` (within the half-disk's reach; on the imaginary
-    axis undamped), real beyond, the larger root up to that of ``w`` (within
-    the real axis's reach). The bound lies 2-8 % above the Jacobian's
-    fastest mode, so the limit is never past the true one. None for other
-    methods, a deployment and a sail with a cut tether (their elements
-    change during the run).
+    :func:`~esail_jax._model.linear.frequency_bound` on the fastest mode; for
+    a deploying sail the larger of the bounds at ``t0`` and ``t1``, whose
+    elements only lengthen and whose point masses change by a few percent
+    in between. With Kelvin-Voigt damping ``tau`` (s) proportional to the
+    stiffness a mode of frequency ``v`` has ``lambda^2 + tau v^2 lambda + v^2 = 0``:
+    ``|lambda| = v`` while ``tau v <= 2`` (within the half-disk's reach; on
+    the imaginary axis undamped), real beyond, the larger root up to that of
+    ``w`` (within the real axis's reach). The bound lies 2-8 % above the
+    Jacobian's fastest mode, so the limit is never past the true one. None
+    for other methods and a sail with a cut tether (its pieces change during the run).
     """
     s = system.structure
-    if method not in REACH or s.deployment or s.cuts:
+    if method not in REACH or s.cuts:
         return None
     p = system.params
-    w, tau = jax.lax.stop_gradient((frequency_bound(system, q0),
-                                    jnp.maximum(p.main_damping, p.aux_damping if s.aux else 0.0)))
+    w = frequency_bound(system.at(t0), q0)
+    if s.deployment:
+        w = jnp.maximum(w, frequency_bound(system.at(t1), q0))
+    w, tau = jax.lax.stop_gradient((w, jnp.maximum(p.main_damping, p.aux_damping if s.aux else 0.0)))
     imaginary, disk, real = REACH[method]
     damped, overdamped = tau > 0, tau * w > 2.0
     oscillating = jnp.where(damped, disk / jnp.minimum(w, 2.0 / jnp.where(damped, tau, 1.0)), imaginary / w)
@@ -462,7 +468,7 @@ def integrate_system(system, y0, t0, t1, ts, *, options: SolverOptions, controls
     jumps = jump_times(system.structure, system.params) if options.adaptive else None
     return integrate(vector_field, y0, system, t0, t1, ts, _observe_projected,
                      options=options, controls=controls, jumps=jumps,
-                     switches=taut if options.count_slack else None, dtmax=step_limit(options.method, system, y0.q))
+                     switches=taut if options.count_slack else None, dtmax=step_limit(options.method, system, y0.q, t0, t1))
 
 
 # --------------------------------------------------------------------------
