@@ -7,7 +7,6 @@ Exit status: 0 on success, 2 on a bad command line or config (one line
 from __future__ import annotations
 
 import argparse
-import contextlib
 import math
 import os
 import re
@@ -627,20 +626,6 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-SINGLE_RUN_COMMANDS = ("run", "resume")
-"""The commands that run one simulation, whose process gets XLA's flags for single runs
-(:func:`esail_jax._runtime.compilation.single_run_process`)."""
-
-
-def _process_flags(command: str):
-    """XLA's flags for ``command``'s process: those of single runs for :data:`SINGLE_RUN_COMMANDS`."""
-    if command not in SINGLE_RUN_COMMANDS:
-        return contextlib.nullcontext()
-    from esail_jax._runtime.compilation import single_run_process
-
-    return single_run_process()
-
-
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``esail`` console script; returns the exit status."""
     parser = build_parser()
@@ -653,7 +638,7 @@ def main(argv: list[str] | None = None) -> int:
         _error("a command is required (run, sweep, sensitivity, tune, modes, plot, animate, check, resume)")
         return EXIT_USAGE
     try:
-        with warnings.catch_warnings(), _process_flags(args.command):
+        with warnings.catch_warnings():
             warnings.showwarning = _show_warning
             return args.func(args)
     except (ConfigError, UsageError) as err:

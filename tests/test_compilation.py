@@ -213,36 +213,3 @@ class TestStoredPrograms:
         np.testing.assert_allclose(out["y"], np.arange(2.0) * np.exp(-0.7), rtol=1e-15)
         compilation.stored(damped)(*args)
         assert len(traces) == 2  # the replacement loads
-
-
-SINGLE = " ".join(compilation.SINGLE_RUN_FLAGS)
-
-
-@pytest.mark.parametrize("xla_flags, setting, version, expected", [
-    ("", None, "0.10.2", SINGLE),
-    ("--xla_cpu_enable_concurrency_optimized_scheduler=true", None, "0.10.2",
-     "--xla_cpu_enable_concurrency_optimized_scheduler=true"),
-    ("", "default", "0.10.2", ""), ("", None, "0.11.0", ""),
-])
-def test_the_single_run_flags_are_added_where_measured_and_not_asked_otherwise(xla_flags, setting, version, expected):
-    """As the code generation flags: the user's own setting of the flag, or ESAIL_JAX_CODEGEN=default, wins."""
-    assert compilation.codegen_flags(xla_flags, setting, version, compilation.SINGLE_RUN_FLAGS) == expected
-
-
-def test_a_single_run_process_sets_its_flags_and_restores_xla_flags(monkeypatch):
-    """``esail run`` and ``esail resume`` run inside it (cli._process_flags); any other command, and
-    XLA_FLAGS after it, as before."""
-    from importlib import metadata
-
-    from esail_jax import cli
-
-    monkeypatch.setenv("XLA_FLAGS", "--xla_force_host_platform_device_count=2")
-    monkeypatch.delenv("ESAIL_JAX_CODEGEN", raising=False)
-    measured = compilation.codegen_flags("", None, metadata.version("jaxlib"), compilation.SINGLE_RUN_FLAGS) != ""
-    with cli._process_flags("run"):
-        inside = os.environ["XLA_FLAGS"].split()
-    assert ("--xla_cpu_enable_concurrency_optimized_scheduler=false" in inside) == measured
-    assert "--xla_force_host_platform_device_count=2" in inside
-    assert os.environ["XLA_FLAGS"] == "--xla_force_host_platform_device_count=2"
-    with cli._process_flags("sweep"):
-        assert os.environ["XLA_FLAGS"] == "--xla_force_host_platform_device_count=2"

@@ -354,7 +354,7 @@ def test_a_deploying_sails_step_limit_holds_through_its_first_phase():
     from the bounds at its two ends) against the Jacobian's fastest eigenvalue at the phase's start,
     middle and end, from the state the run reaches there: never past the true limit (the root element
     lengthens and the remote units lose stowed aux tether while the reels pay out), and within 1.4x of
-    it at the start (measured 1.02-1.19x; loosest with one element of 500-700 m out).
+    it at the start (measured 1.02-1.30x; one element of 500-700 m out, where the bound is loosest).
     The constraint stabilisation is off, so that no eigenvalue is the constraints' (1/s)."""
     for name, changes in DEPLOYING.items():
         cfg = es.default_config().replace(**{

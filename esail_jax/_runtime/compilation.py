@@ -53,8 +53,7 @@ import equinox as eqx
 import jax
 
 __all__ = ["CODEGEN_FLAGS", "CompileClock", "MAX_BYTES", "STORE_FILES", "cache_directory", "chosen_directory",
-           "SINGLE_RUN_FLAGS", "code_version", "codegen_flags", "configure_cache", "configure_codegen",
-           "single_run_process", "store_directory", "stored"]
+           "code_version", "codegen_flags", "configure_cache", "configure_codegen", "store_directory", "stored"]
 
 log = logging.getLogger(__name__)
 
@@ -103,55 +102,27 @@ were measured; XLA aborts on an unknown flag, so other versions get XLA's defaul
 CODEGEN_ENVIRONMENT = "ESAIL_JAX_CODEGEN"
 
 
-def codegen_flags(xla_flags: str, setting: str | None, jaxlib_version: str, flags=CODEGEN_FLAGS) -> str:
-    """``XLA_FLAGS`` with ``flags`` (default :data:`CODEGEN_FLAGS`) appended, or ``xla_flags`` as it is where
-    the user set any of them, ``ESAIL_JAX_CODEGEN`` (``setting``) is ``default``, or jaxlib is not in
-    :data:`CODEGEN_JAXLIB`."""
+def codegen_flags(xla_flags: str, setting: str | None, jaxlib_version: str) -> str:
+    """``XLA_FLAGS`` with :data:`CODEGEN_FLAGS` appended, or ``xla_flags`` as it is where the user set
+    either flag, ``ESAIL_JAX_CODEGEN`` (``setting``) is ``default``, or jaxlib is not in :data:`CODEGEN_JAXLIB`."""
     try:
         version = tuple(int(part) for part in jaxlib_version.split(".")[:2])
     except ValueError:
         return xla_flags
     low, high = CODEGEN_JAXLIB
-    names = [flag.split("=")[0] for flag in flags]
+    names = [flag.split("=")[0] for flag in CODEGEN_FLAGS]
     if (setting or "").strip().lower() == "default" or not low <= version < high or any(n in xla_flags for n in names):
         return xla_flags
-    return " ".join([xla_flags.strip(), *flags]).strip()
+    return " ".join([xla_flags.strip(), *CODEGEN_FLAGS]).strip()
 
 
-def configure_codegen(flags=CODEGEN_FLAGS) -> str:
+def configure_codegen() -> str:
     """Set ``XLA_FLAGS`` as :func:`codegen_flags` says (before the backend starts, or it has no effect); return it."""
     flags = codegen_flags(os.environ.get("XLA_FLAGS", ""), os.environ.get(CODEGEN_ENVIRONMENT),
-                          metadata.version("jaxlib"), flags)
+                          metadata.version("jaxlib"))
     if flags:
         os.environ["XLA_FLAGS"] = flags
     return flags
-
-
-SINGLE_RUN_FLAGS = ("--xla_cpu_enable_concurrency_optimized_scheduler=false",)
-"""XLA flags of a process that runs one simulation (``esail run``, ``esail resume``: :func:`single_run_process`).
-XLA:CPU's concurrency-optimised scheduler runs a program's independent kernels on every core at once; a
-single run's kernels are small, and handing them between threads costs more than it gains: the 4 x 8
-lumped sail's 64 000 fixed RK4 steps take 1.28-1.29 s in process with it off against 1.64-2.14 s, as
-fast as on one pinned core, and the paper's sail is no slower. A sweep's block, whose kernels are
-large, needs it (256 members 25 % slower without it on one device, 45 % on two), so a process that may
-sweep (a notebook, ``esail sweep``) keeps XLA's default. Passed per program (``jax.jit``'s
-``compiler_options``) it changes nothing; XLA reads it from ``XLA_FLAGS`` (docs/performance.md)."""
-
-
-@contextmanager
-def single_run_process():
-    """While a command that runs one simulation runs: :data:`SINGLE_RUN_FLAGS` in ``XLA_FLAGS``, as
-    :func:`codegen_flags` decides. XLA reads them when the backend starts, so they act only in a
-    process whose backend has not started yet (the ``esail`` command's); ``XLA_FLAGS`` is restored after."""
-    before = os.environ.get("XLA_FLAGS")
-    configure_codegen(SINGLE_RUN_FLAGS)
-    try:
-        yield
-    finally:
-        if before is None:
-            os.environ.pop("XLA_FLAGS", None)
-        else:
-            os.environ["XLA_FLAGS"] = before
 
 
 def cache_directory() -> str | None:
