@@ -56,13 +56,13 @@ def paper_case(duration, elements, **extra):
 
 
 def solver_setting(item):
-    """The ``[solver]`` keys of a ``--methods`` item: ``method:rtol`` (adaptive, atol = rtol) or ``method@h``
-    (fixed steps of ``h`` s)."""
+    """``(method, label, [solver] keys)`` of a ``--methods`` item: ``method:rtol`` (adaptive, atol = rtol)
+    or ``method@h`` (fixed steps of ``h`` s)."""
     if "@" in item:
         method, h = item.split("@")
-        return {"solver.method": method, "solver.adaptive": False, "solver.dt0": float(h)}
+        return method, f"h={h}", {"solver.method": method, "solver.adaptive": False, "solver.dt0": float(h)}
     method, rtol = item.split(":")
-    return {"solver.method": method, "solver.rtol": float(rtol), "solver.atol": float(rtol)}
+    return method, f"{float(rtol):.0e}", {"solver.method": method, "solver.rtol": float(rtol), "solver.atol": float(rtol)}
 
 
 def timed_solve(cfg):
@@ -181,8 +181,8 @@ def main():
         lines.append(f"reference: dopri8 at rtol {args.reference_rtol:g}: {ref_s:.1f} s, {int(sol.stats['num_steps'])} steps")
         print(lines[-1], flush=True)
     for item in args.methods.split(","):
-        cfg = paper_case(args.duration, args.elements, **{"initial.state": args.start, **solver_setting(item)})
-        method, setting = item.replace("@", ":").split(":")
+        method, setting, keys = solver_setting(item)
+        cfg = paper_case(args.duration, args.elements, **{"initial.state": args.start, **keys})
         compile_s, run_s, sol = timed_solve(cfg)
         steps, rejected = int(sol.stats["num_steps"]), int(sol.stats["num_rejected_steps"])
         peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
@@ -191,7 +191,6 @@ def main():
             acc = " ".join(f"{e:.1e}" for e in errors(sol.observables, ref, saved, 600.0).values())
             if args.duration > 600.0:
                 acc += "; means: " + " ".join(f"{e:.1e}" for e in mean_errors(sol.observables, ref).values())
-        setting = f"{float(setting):>6.0e}" if ":" in item else f"h={setting}"
         lines.append(f"{method:>9} {setting:>7} {compile_s:>9.1f} {run_s:>8.1f} {steps:>8d} {rejected:>8d} "
                      f"{run_s / steps * 1e3:>8.2f} {args.duration / run_s:>12.1f} {peak:>8.0f}  {acc}")
         print(lines[-1], flush=True)

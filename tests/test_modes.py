@@ -354,7 +354,8 @@ def test_a_deploying_sails_step_limit_holds_through_its_first_phase():
     from the bounds at its two ends) against the Jacobian's fastest eigenvalue at the phase's start,
     middle and end, from the state the run reaches there: never past the true limit (the root element
     lengthens and the remote units lose stowed aux tether while the reels pay out), and within 1.4x of
-    it at the start (measured 1.02-1.30x; one element of 500-700 m out, where the bound is loosest).
+    it at the start (measured 1.02-1.19x; loosest with one element of 500-700 m out). The fastest eigenvalue
+    falls through each phase (0.68 -> 0.41 rad/s with one element out, 14.9 -> 12.5 with two).
     The constraint stabilisation is off, so that no eigenvalue is the constraints' (1/s)."""
     for name, changes in DEPLOYING.items():
         cfg = es.default_config().replace(**{
@@ -365,12 +366,13 @@ def test_a_deploying_sails_step_limit_holds_through_its_first_phase():
         model = model_from_config(cfg)
         y0 = es.start(model)
         bounds, segments = deployment_segments(model.structure, model.params, model.controls.duration)
-        t1 = float(bounds[1])
-        system = assemble(model.structure, model.params, jax.tree.map(lambda x: x[0], segments))
-        limit = float(step_limit("rk4", system, y0.q, 0.0, t1))
+        first = int(np.flatnonzero(np.diff(np.asarray(bounds)) > 0)[0])  # the first phase of nonzero length
+        t0, t1 = float(bounds[first]), float(bounds[first + 1])
+        system = assemble(model.structure, model.params, jax.tree.map(lambda x: x[first], segments))
+        limit = float(step_limit("rk4", system, y0.q, t0, t1))
         fastest = []
-        for t in (0.0, 0.5 * t1, t1):
-            state = y0 if t == 0.0 else es.solve(eqx.tree_at(lambda m: m.controls.duration, model, t), y0).final
+        for t in (t0, 0.5 * (t0 + t1), t1):
+            state = y0 if t == t0 else es.solve(eqx.tree_at(lambda m: m.controls.duration, model, t), y0).final
             fastest.append(_fastest_eigenvalue(system, state, t))
         assert max(fastest) * limit <= 0.99 * IMAGINARY_LIMIT, (name, fastest, limit)
         assert 0.99 * IMAGINARY_LIMIT <= 1.4 * fastest[0] * limit, (name, fastest, limit)
