@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 
 import esail_jax as es
-from esail_jax._model import initial, stiffness, tether
+from esail_jax._model import hub, initial, stiffness, tether
 from esail_jax._solvers import rosenbrock
-from esail_jax._model.dynamics import State, elastic_force
+from esail_jax._model.dynamics import State, elastic_force, vector_field
 from esail_jax._drivers.gradients import observables_fn
 from esail_jax._model.model import model_from_config
 from esail_jax._drivers.simulate import solve
@@ -136,9 +136,7 @@ def test_condensed_solve_is_the_dense_one(overrides):
     rng = np.random.default_rng(1)
     q = y.q + jnp.asarray(rng.normal(0.0, 0.5, y.q.shape)).at[:, :4].set(0.0)
     x, b = jnp.asarray(rng.normal(size=q.shape)), jnp.asarray(rng.normal(size=q.shape))
-    action, stiff_x, u, u_dense = _condensed_and_dense(State(q, jnp.zeros_like(q)), system, x, b)
-    np.testing.assert_allclose(action.ravel(), stiff_x, rtol=0, atol=1e-10 * jnp.abs(action).max())
-    assert float(jnp.linalg.norm(u.ravel() - u_dense)) <= 1e-10 * float(jnp.linalg.norm(u_dense))
+    _check_against_dense(State(q, jnp.zeros_like(q)), system, x, b)
 
 
 @pytest.mark.parametrize("active", [1, 2, 3], ids=["root element only", "part deployed", "fully deployed"])
@@ -163,9 +161,7 @@ def test_condensed_solve_of_a_deploying_sail(active):
     rng = np.random.default_rng(2)
     q = y.q + jnp.asarray(rng.normal(0.0, 0.5, y.q.shape)).at[:, :4].set(0.0)
     x, b = jnp.asarray(rng.normal(size=q.shape)), jnp.asarray(rng.normal(size=q.shape))
-    action, stiff_x, u, u_dense = _condensed_and_dense(State(q, jnp.zeros_like(q)), system, x, b, t)
-    np.testing.assert_allclose(action.ravel(), stiff_x, rtol=0, atol=1e-10 * jnp.abs(action).max())
-    assert float(jnp.linalg.norm(u.ravel() - u_dense)) <= 1e-10 * float(jnp.linalg.norm(u_dense))
+    _check_against_dense(State(q, jnp.zeros_like(q)), system, x, b, t)
 
 
 def test_time_derivative_of_the_growing_tethers():
@@ -193,10 +189,21 @@ def test_time_derivative_of_the_growing_tethers():
     assert stiffness.time_derivative(0.0, y, assemble(plain.structure, plain.params)) is None
 
 
+def _check_against_dense(y, system, x, b, t=0.0):
+    """The condensed product and solves of :func:`_condensed_and_dense` against the dense ones (1e-10 relative)."""
+    rate = jnp.asarray(np.random.default_rng(3).normal(size=6))
+    action, stiff_x, u, u_dense, held, held_dense, phi = _condensed_and_dense(y, system, x, b, rate, t)
+    np.testing.assert_allclose(action.ravel(), stiff_x, rtol=0, atol=1e-10 * jnp.abs(action).max())
+    for got, want in ((u, u_dense), (held, held_dense)):
+        assert float(jnp.linalg.norm(got.ravel() - want)) <= 1e-10 * float(jnp.linalg.norm(want))
+    scale = float(jnp.abs(phi).max() * jnp.abs(held).max())
+    np.testing.assert_allclose(phi @ held.ravel(), rate, rtol=0, atol=1e-10 * scale)
+
+
 @eqx.filter_jit
-def _condensed_and_dense(y, system, x, b, t=0.0, shift=0.7):
-    """The stiffness action and the condensed velocity solve on ``x``, ``b`` (3, n) at time ``t`` (s),
-    with their dense versions."""
+def _condensed_and_dense(y, system, x, b, rate, t=0.0, shift=0.7):
+    """The stiffness action and the condensed velocity solve on ``x``, ``b`` (3, n) at time ``t`` (s), free
+    and held to ``Phi_q u = rate`` (6,), with their dense versions and the dense ``Phi_q`` (6, 3 n)."""
     n = y.q.size
     now = system.at(t)
     dq = jax.jacfwd(lambda z: elastic_force(z, y.qd, now))(y.q).reshape(n, n)
@@ -204,10 +211,49 @@ def _condensed_and_dense(y, system, x, b, t=0.0, shift=0.7):
     stiff_dense = -(dq + shift * dv)
     mass = now.mass_action(jnp.eye(y.q.shape[1]))  # scalar (n/3, n/3); (3, n/3) arrays flatten xyz-major
     dense = shift**2 * jnp.kron(jnp.eye(3), mass) + stiff_dense
+    jac = hub.constraint_jacobian(y.q[:, :4])  # (6, 4, 3): [k, point, xyz]
+    phi = jnp.zeros((6, 3, y.q.shape[1])).at[:, :, :4].set(jnp.swapaxes(jac, 1, 2)).reshape(6, n)
+    saddle = jnp.block([[dense, phi.T], [phi, jnp.zeros((6, 6))]])
     factors = stiffness.factor(t, y, system, shift)
     action = stiffness.stiffness_action(x, factors, now)
     u = stiffness.velocity_solve(factors, b, now)
-    return action, stiff_dense @ x.ravel(), u, jnp.linalg.solve(dense, b.ravel())
+    held = stiffness.velocity_solve(factors, b, now, rate)
+    held_dense = jnp.linalg.solve(saddle, jnp.concatenate([b.ravel(), rate]))[:n]
+    return action, stiff_dense @ x.ravel(), u, jnp.linalg.solve(dense, b.ravel()), held, held_dense, phi
+
+
+@pytest.mark.parametrize("cls", [rosenbrock.Ros34PW2, rosenbrock.Ros34PW3], ids=["ros34pw2", "ros34pw3"])
+def test_a_step_past_the_explicit_limit_is_stable(cls):
+    """One step of 2 s, four times RK4's stability limit (0.49 s: the fastest axial mode, 5.7 rad/s),
+    on a spinning equilibrium of 4 tethers of 10 km in 4 elements with an aux ring: the step map's
+    spectral radius (its Jacobian by forward mode) stays within 5e-3 of one.
+
+    The sail's own growth over 2 s is exp(2 x 3.6e-5) (the Jacobian's largest real part); measured
+    1.0016 (ROS34PW2) and 1.0008 (ROS34PW3). With ``W`` not held to the hub's constraints the
+    constraints' Baumgarte rates (2 beta, beta^2 at beta = 1/s) are left explicit, and the radius is
+    49.6 and 5 594.
+    """
+    cfg = small_sail(**{"initial.state": "equilibrium", "main_tether.length": 10000.0})
+    model = model_from_config(cfg)
+    system = assemble(model.structure, model.params)
+    y0 = initial.start(system, "equilibrium")
+    radius = _step_map_radius(cls(), y0, system, 2.0)
+    assert radius <= 1.0 + 5e-3, radius
+
+
+@eqx.filter_jit
+def _step_map_radius(solver, y0, system, h):
+    """Spectral radius of the Jacobian of one step of ``h`` s from ``y0`` (no after-step projection)."""
+    shape, half = y0.q.shape, y0.q.size
+    term = diffrax.ODETerm(vector_field)
+
+    def step(z):
+        y = State(z[:half].reshape(shape), z[half:].reshape(shape))
+        y1 = solver.step(term, 0.0, h, y, system, vector_field(0.0, y, system), False)[0]
+        return jnp.concatenate([y1.q.ravel(), y1.qd.ravel()])
+
+    jac = jax.jacfwd(step)(jnp.concatenate([y0.q.ravel(), y0.qd.ravel()]))
+    return jnp.abs(jnp.linalg.eigvals(jac)).max()
 
 
 def test_slack_elements_have_no_stiffness():

@@ -2,16 +2,20 @@
 
 A linearly implicit (Rosenbrock-W) step of ``q' = v``, ``M v' = F(q, v)``
 solves, per stage, ``(s I - J) u = r`` with ``s = 1 / (h gamma)`` (1/s) and
-``J`` the Jacobian of the tether forces alone:
-``J = [[0, I], [M^-1 dF/dq, M^-1 dF/dv]]``. Eliminating ``u_q = (r_q + u_v) / s``
+``J`` the Jacobian of the tether forces, ``J = [[0, I], [M^-1 dF/dq, M^-1 dF/dv]]``,
+on the motions the hub's constraints allow. Eliminating ``u_q = (r_q + u_v) / s``
 leaves one symmetric positive definite system in the velocities,
 
     (s^2 M + s C + K) u_v = s M r_v - K r_q,
 
 with ``K = -dF/dq`` and ``C = -dF/dv`` the tethers' tangent stiffness and
-damping (:func:`esail_jax._model.tether.tangent_stiffness`). Thrust, gravity,
-control and the hub constraints stay explicit: the axial modes of the
-tethers are what limits an explicit step (docs/performance.md).
+damping (:func:`esail_jax._model.tether.tangent_stiffness`), held to the
+hub's six constraints as the right-hand side holds the hub (:func:`solve`).
+Thrust, gravity and control stay explicit: the axial modes of the tethers
+are what limits an explicit step (docs/performance.md). Without the
+constraints in ``J`` the hub's Baumgarte rates (``2 beta``, ``beta^2``) are
+left explicit, and a step of 1 s on the paper's sail grows its step map's
+spectral radius to 1.5 (2 s: 50).
 
 The system is never formed densely (480 x 480 for the paper's sail, 8 ms
 per Cholesky here). Each tether is a chain whose interior nodes couple only
@@ -67,6 +71,9 @@ class Factors(eqx.Module):
     main: ChainSolve
     aux: ChainSolve | None
     interface: jax.Array  # (3 (4 + m), 3 (4 + m)) lower Cholesky factor
+    constraint: jax.Array  # (6, 4, 3) the hub constraints' Jacobian Phi_q (hub.constraint_jacobian)
+    coupling: jax.Array  # (3 (4 + m), 6) interface^-1 Phi_q^T, Phi_q padded to the interface
+    schur: jax.Array  # (6, 6) Phi_q interface^-1 Phi_q^T
     stiff_main: jax.Array  # (3, 3, m, Ne) element tangent stiffness (N/m), damping folded in
     stiff_aux: jax.Array  # (3, 3, m_aux, Na)
     shift: jax.Array  # () s = 1 / (h gamma), 1/s
@@ -248,7 +255,11 @@ def factor(t, y, system, shift):
         aux_solve, condensed = _condense(*_chain_blocks(stiff_aux, mass_aux, jnp.zeros(m), shift), aux_ends)
         interface = interface + jnp.einsum("iag,iaxby,ibh->gxhy", aux_ends, condensed, aux_ends)
     interface = jnp.linalg.cholesky(interface.reshape(3 * g, 3 * g))
-    return Factors(main_solve, aux_solve, interface, stiff_main, stiff_aux, jnp.asarray(shift), jnp.asarray(t))
+    jac = hub.constraint_jacobian(ph)
+    border = jnp.zeros((6, 3 * g)).at[:, :12].set(jac.reshape(6, 12))  # interface unknowns point-major
+    coupling = jax.scipy.linalg.cho_solve((interface, True), border.T)
+    return Factors(main_solve, aux_solve, interface, jac, coupling, border @ coupling, stiff_main, stiff_aux,
+                   jnp.asarray(shift), jnp.asarray(t))
 
 
 def stiffness_action(x, factors, system):
@@ -266,8 +277,13 @@ def stiffness_action(x, factors, system):
     return scatter(jnp.zeros((3, 4)), f_main, f_aux, s, system.anchor_coeffs, system.active)
 
 
-def velocity_solve(factors, b, system):
-    """``u`` (3, n) with ``(s^2 M + s C + K) u = b`` (3, n), by condensation onto the interface."""
+def velocity_solve(factors, b, system, rate=None):
+    """``u`` (3, n) with ``(s^2 M + s C + K) u = b`` (3, n), by condensation onto the interface.
+
+    With ``rate`` (6,) 1/s the solve is held to the hub's constraints,
+    ``Phi_q u_hub = rate``, by six multipliers on the interface (the 6 x 6
+    Schur complement of the factored interface); None: unconstrained.
+    """
     s = system.structure
     m, ne, na = s.count, s.main_elements, s.aux_elements
     free = b[:, 4 : 4 + m * ne].reshape(3, m, ne)
@@ -278,7 +294,11 @@ def velocity_solve(factors, b, system):
         inner_aux = jnp.moveaxis(b[:, 4 + m * ne :].reshape(3, m, na - 1), 0, -1)  # (m, Na-1, 3)
         y_aux, pull = _interface_rhs(factors.aux, inner_aux)
         rhs = rhs - pull
-    u_if = jax.scipy.linalg.cho_solve((factors.interface, True), rhs.reshape(-1)).reshape(-1, 3)
+    u_if = jax.scipy.linalg.cho_solve((factors.interface, True), rhs.reshape(-1))
+    if rate is not None:
+        residual = hub.jacobian_action(factors.constraint, u_if[:12].reshape(4, 3).T) - rate
+        u_if = u_if - factors.coupling @ hub.schur_solve(factors.schur, residual)
+    u_if = u_if.reshape(-1, 3)
     main_inner = _back(factors.main, y_main, u_if)  # (m, Ne-1, 3)
     main_free = jnp.concatenate([main_inner, u_if[4:, None, :]], axis=1)  # (m, Ne, 3)
     parts = [u_if[:4].T, jnp.moveaxis(main_free, -1, 0).reshape(3, -1)]
@@ -302,7 +322,14 @@ def time_derivative(t, y, system):
 
 
 def solve(factors, r, system):
-    """``u`` with ``(s I - J) u = r`` for a :class:`State`-shaped ``r`` (the stage equation)."""
+    """``u`` with ``(s I - J) u = r`` for a :class:`State`-shaped ``r`` (the stage equation).
+
+    ``J`` moves the hub as the right-hand side does: along the constraints
+    the tethers' stiffness acts through the multipliers, and across them
+    (``phi = Phi_q dq``) the Baumgarte law ``phi'' = -2 beta phi' - beta^2 phi``
+    holds. Across, the stage equation is then
+    ``(s + 2 beta + beta^2 / s) Phi_q u_v = Phi_q r_v - (beta^2 / s) Phi_q r_q``.
+    """
     shift = factors.shift
     if system.structure.deployment:
         system = system.at(factors.time)
@@ -310,5 +337,8 @@ def solve(factors, r, system):
     else:
         momentum = r.qd @ system.mass
     b = shift * momentum - stiffness_action(r.q, factors, system)
-    u_v = velocity_solve(factors, b, system)
+    phi_v, phi_q = (hub.jacobian_action(factors.constraint, x[:, :4]) for x in (r.qd, r.q))
+    beta = system.params.constraint_stabilization
+    rate = (phi_v - beta**2 / shift * phi_q) / (shift + 2.0 * beta + beta**2 / shift)
+    u_v = velocity_solve(factors, b, system, rate)
     return State((r.q + u_v) / shift, u_v)

@@ -2,8 +2,10 @@
 
 A W-method keeps its order with any matrix ``W`` in place of the exact
 Jacobian, so ``W`` can be the part of the Jacobian that makes the problem
-stiff: here the tethers' axial elastic forces
-(:mod:`esail_jax._model.stiffness`). Each step factors ``W`` once and solves one
+stiff: here the tethers' axial elastic forces, on the motions the hub's
+constraints allow (:mod:`esail_jax._model.stiffness`). Its stability does
+not come for free: a ``W`` that leaves a rate of the right-hand side out
+must leave out only rates the step resolves. Each step factors ``W`` once and solves one
 linear system per stage; no Newton iteration, no dense Jacobian.
 
 The method is ROS34PW2 (Rang & Angermann, BIT 45:761-787, 2005): four
@@ -124,7 +126,8 @@ class Linearisation(eqx.Module):
 
 
 TETHERS = Linearisation(stiffness.factor, stiffness.solve, stiffness.time_derivative)
-"""``W`` = the tethers' tangent stiffness and damping, for a single :class:`~esail_jax._model.system.System`,
+"""``W`` = the tethers' tangent stiffness and damping held to the hub's constraints, for a single
+:class:`~esail_jax._model.system.System`,
 with the time derivative of the tethers' forces where their rest lengths grow (a deploying sail)."""
 
 
