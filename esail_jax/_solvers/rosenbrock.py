@@ -3,9 +3,9 @@
 A W-method keeps its order with any matrix ``W`` in place of the exact
 Jacobian, so ``W`` can be the part of the Jacobian that makes the problem
 stiff: here the tethers' axial elastic forces, on the motions the hub's
-constraints allow (:mod:`esail_jax._model.stiffness`). Its stability does
-not come for free: a ``W`` that leaves a rate of the right-hand side out
-must leave out only rates the step resolves. Each step factors ``W`` once and solves one
+constraints allow (:mod:`esail_jax._model.stiffness`). Its stability,
+unlike its order, needs ``W`` close to the Jacobian on every rate that
+the step does not resolve. Each step factors ``W`` once and solves one
 linear system per stage; no Newton iteration, no dense Jacobian.
 
 The method is ROS34PW2 (Rang & Angermann, BIT 45:761-787, 2005): four
