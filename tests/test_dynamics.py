@@ -237,6 +237,33 @@ def _spinning_tether_config(**overrides):
     return small_config(**base)
 
 
+@pytest.mark.parametrize("elements", [4, 20])
+def test_the_equilibriums_newton_stops_at_round_off(elements):
+    """Newton's method for the spinning equilibrium, 4 tethers of 10 km with an aux ring, from its
+    analytic guess: it converges quadratically and stops in at most 7 steps (measured 4), at a force
+    residual of at most 1e-9 of the centrifugal scale (measured 2e-13 and 5e-12).
+
+    Round-off leaves Newton steps of ~1e-9 m on a 10 km sail (the tethers' rotation about the spin
+    axis against the hub is soft), so a stopping test of 1e-10 m on each coordinate never passed and
+    every start ran all 100 steps (6 s of a 12 x 40 sail's start).
+    """
+    cfg = small_sail(**{"initial.state": "equilibrium", "main_tether.length": 10000.0,
+                        "main_tether.elements": elements})
+    model = model_from_config(cfg)
+    system = assemble(model.structure, model.params)
+    free, steps, residual = _equilibrium_root(system)
+    assert int(steps) <= 7, int(steps)
+    assert float(jnp.abs(residual).max()) <= 1e-9
+
+
+@jax.jit
+def _equilibrium_root(system):
+    """The equilibrium's tether coordinates (3, n - 4) m, its Newton steps and its scaled residual there."""
+    q0, args = initial._equilibrium_guess(system)
+    free, steps = initial._root(initial._spinning_residual, q0[:, 4:], args, 1e-10, 1e-10, 100)
+    return free, steps, initial._spinning_residual(free, args)
+
+
 @pytest.mark.slow
 def test_steady_root_tension_of_a_spinning_tether_with_tip_mass():
     """docs/model.md 10.6: root tension w^2 [m_ru (r+L) + rho ((r+L)^2 - r^2)/2].

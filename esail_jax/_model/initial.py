@@ -100,11 +100,22 @@ def equilibrium(system, *, rtol=1e-10, atol=1e-10, max_steps=100):
     in the frame spinning at ``w_spin`` about ``Xb`` (``P`` projects onto the
     spin plane through the hub CM), by Newton's method (:func:`_root`) from the analytic
     tension of a spinning tether with tip mass and a slightly bowed aux guess
-    (a straight unstretched aux chord has no transverse stiffness).
+    (:func:`_equilibrium_guess`; a straight unstretched aux chord has no transverse stiffness).
     Then adds the rigid-rotation velocities. A deploying sail: the part
     deployed in ``system``'s segment, the nodes on the reels held at their
     anchors, moving with the reel while it pays out (:func:`_paying_out`).
     """
+    q0, args = _equilibrium_guess(system)
+    free, _ = _root(_spinning_residual, jax.lax.stop_gradient(q0[:, 4:]), args, rtol, atol, max_steps)
+    q = jnp.concatenate([q0[:, :4], free], axis=1)
+    qd = rigid_velocity(q, initial_omega(system))
+    if system.structure.deployment:
+        qd = qd + _paying_out(system)
+    return State(q, qd * _deployed(system))
+
+
+def _equilibrium_guess(system):
+    """The analytic guess ``q0`` (3, n) m of :func:`equilibrium` and the ``args`` of :func:`_spinning_residual`."""
     s, p = system.structure, system.params
     w = p.spin_rate
     ea = system.ea_main
@@ -144,25 +155,22 @@ def equilibrium(system, *, rtol=1e-10, atol=1e-10, max_steps=100):
         first = 4 + s.count * s.main_elements
         q0 = q0.at[:, first : first + inner.shape[1] * inner.shape[2]].set(inner.reshape(3, -1))
 
-    def residual(free, args):
-        # hub CM at the origin on the spin axis: the spin-plane projection of
-        # every coordinate (u, v included) gives the centripetal geometry;
-        # nodes still on a reel stay where they are (at their anchor)
-        system, hub_pts, x_b, w, force_scale, pinned, r_tip = args
-        q = jnp.concatenate([hub_pts, free], axis=1)
-        perp = q - x_b[:, None] * (x_b @ q)[None, :]
-        centrifugal = w**2 * system.mass_action(perp)
-        r = (elastic_force(q, jnp.zeros_like(q), system) + centrifugal)[:, 4:] / force_scale
-        deployed = _deployed(system)[4:]
-        return deployed * r + (1.0 - deployed) * (free - pinned) / r_tip
-
     args = (system, q0[:, :4], x_b, w, force_scale, q0[:, 4:], r_tip)
-    free = _root(residual, jax.lax.stop_gradient(q0[:, 4:]), args, rtol, atol, max_steps)
-    q = jnp.concatenate([q0[:, :4], free], axis=1)
-    qd = rigid_velocity(q, initial_omega(system))
-    if s.deployment:
-        qd = qd + _paying_out(system)
-    return State(q, qd * _deployed(system))
+    return q0, args
+
+
+def _spinning_residual(free, args):
+    """The equilibrium's scaled force residual (3, n - 4) at tether coordinates ``free`` (3, n - 4) m."""
+    # hub CM at the origin on the spin axis: the spin-plane projection of
+    # every coordinate (u, v included) gives the centripetal geometry;
+    # nodes still on a reel stay where they are (at their anchor)
+    system, hub_pts, x_b, w, force_scale, pinned, r_tip = args
+    q = jnp.concatenate([hub_pts, free], axis=1)
+    perp = q - x_b[:, None] * (x_b @ q)[None, :]
+    centrifugal = w**2 * system.mass_action(perp)
+    r = (elastic_force(q, jnp.zeros_like(q), system) + centrifugal)[:, 4:] / force_scale
+    deployed = _deployed(system)[4:]
+    return deployed * r + (1.0 - deployed) * (free - pinned) / r_tip
 
 
 def _paying_out(system):
@@ -183,19 +191,22 @@ def _paying_out(system):
 
 
 def _root(residual, x0, args, rtol, atol, max_steps):
-    """Root ``x`` (3, k) of ``residual(x, args)``, differentiable in ``args`` by the implicit function theorem.
+    """Root ``x`` (3, k) of ``residual(x, args)``, differentiable in ``args`` by the implicit function theorem,
+    and the number of Newton steps taken.
 
     Newton's method with the dense Jacobian ``J`` (``jacfwd``, LU) and
     ``args`` held constant, each step halved until the residual's norm falls
     (at most 30 halvings, so round-off near the root cannot stall it), until
-    the Newton step is within ``atol + rtol |x|`` (m) of every coordinate or
-    ``max_steps`` steps were taken: from the analytic guess 2-8 steps for
-    the sails of the tests, converging quadratically. Then one more
-    Newton step, with ``args`` traced and the last ``J``, gives the
+    the largest coordinate of the Newton step is within ``atol + rtol
+    max|x|`` (m) or ``max_steps`` steps were taken: from the analytic guess
+    4-5 steps, converging quadratically. The test is on the sail's scale,
+    not coordinate by coordinate: the tethers' rotation about the spin axis
+    against the hub is soft (``J``'s condition number ~6e7 for a spinning
+    sail), so round-off leaves Newton steps of 1e-9 m on a 10 km sail, and
+    a test at 1e-10 m on a coordinate near zero would never pass. Then one
+    more Newton step, with ``args`` traced and the last ``J``, gives the
     derivative ``dx = -J^-1 dr/dargs`` at the root (a least-squares adjoint
-    would solve with ``J^T J``, whose condition number squares ``J``'s,
-    ~6e7 for a spinning sail: the tethers' rotation about the spin axis
-    against the hub is soft).
+    would solve with ``J^T J``, whose condition number squares ``J``'s).
     """
     frozen = jax.lax.stop_gradient(args)
     shape = x0.shape
@@ -213,13 +224,13 @@ def _root(residual, x0, args, rtol, atol, max_steps):
             return (jnp.sum(trial * trial) >= norm) & (tried < 30)
 
         alpha, _ = jax.lax.while_loop(worse, lambda c: (c[0] / 2, c[1] + 1), (jnp.asarray(1.0), 0))
-        done = jnp.all(jnp.abs(dx) <= atol + rtol * jnp.abs(x))
+        done = jnp.max(jnp.abs(dx)) <= atol + rtol * jnp.max(jnp.abs(x))
         return x + alpha * dx, jac, k + 1, done
 
-    x, jac, _, _ = jax.lax.while_loop(lambda c: (~c[3]) & (c[2] < max_steps), newton,
-                                      (x0.ravel(), jnp.eye(x0.size), 0, jnp.asarray(False)))
+    x, jac, steps, _ = jax.lax.while_loop(lambda c: (~c[3]) & (c[2] < max_steps), newton,
+                                          (x0.ravel(), jnp.eye(x0.size), 0, jnp.asarray(False)))
     step = jnp.linalg.solve(jac, flat(x, args))
-    return (x - step).reshape(shape)
+    return (x - step).reshape(shape), steps
 
 
 def _unit_cols(v):
