@@ -222,6 +222,43 @@ def _condensed_and_dense(y, system, x, b, rate, t=0.0, shift=0.7):
     return action, stiff_dense @ x.ravel(), u, jnp.linalg.solve(dense, b.ravel()), held, held_dense, phi
 
 
+@pytest.mark.parametrize("beta", [1.0, 3.0])
+def test_the_stage_solve_is_exact_across_the_constraints(beta):
+    """Across the hub's constraints the stage solve ``u = (s I - J)^-1 r`` uses the right-hand side's own
+    Jacobian: at a spinning equilibrium (the hub turning), ``Phi_q ((s I - J) u - r)_v`` (6,), ``J`` the
+    whole right-hand side's by forward mode, is the one term ``W`` leaves out there, ``Phi_q(q'') u_q``,
+    to 1e-10 of ``|Phi_q r_v|`` (measured 2e-16), and that term is at most 1e-5 of it (measured
+    2.6e-6: the hub's accelerations are of the order of its spin squared).
+
+    With ``W`` held to ``Phi_q`` alone (the hub's turning, ``Phi_q(q')``, left out) the thrust case
+    above measured 1.4e-3 of the hub spin's swing at rtol 1e-9; with it, 5.2e-5, as with the
+    exact Jacobian as ``W`` (its whole right-hand side's, dense).
+    """
+    cfg = small_sail(**{"initial.state": "equilibrium", "solver.constraint_stabilization": beta})
+    model = model_from_config(cfg)
+    system = assemble(model.structure, model.params)
+    y = initial.start(system, "equilibrium")
+    rng = np.random.default_rng(4)
+    r = State(*(jnp.asarray(rng.normal(size=y.q.shape)) for _ in range(2)))
+    assert float(jnp.abs(y.qd[:, 2:4]).max()) > 0  # the hub's axes turn
+    residual, left_out, scale = _across(y, system, r, 3.0)
+    np.testing.assert_allclose(residual, left_out, rtol=0, atol=1e-10 * float(scale))
+    assert float(jnp.abs(left_out).max()) <= 1e-5 * float(scale)
+
+
+@eqx.filter_jit
+def _across(y, system, r, shift):
+    """``Phi_q ((s I - J) u - r)_v`` (6,) for the stage solve ``u`` of ``r``, the part of it ``W`` leaves out,
+    ``Phi_q(q'') u_q`` (6,), and ``max |Phi_q r_v|``."""
+    u = stiffness.solve(stiffness.factor(0.0, y, system, shift), r, system)
+    ju = jax.jvp(lambda z: vector_field(0.0, z, system), (y,), (u,))[1]
+    jac = hub.constraint_jacobian(y.q[:, :4])
+    residual = hub.jacobian_action(jac, shift * u.qd[:, :4] - ju.qd[:, :4] - r.qd[:, :4])
+    accel = vector_field(0.0, y, system).qd[:, :4]
+    left_out = hub.jacobian_action(hub.constraint_jacobian(accel), u.q[:, :4])  # Phi_q(q'') u_q
+    return residual, left_out, jnp.abs(hub.jacobian_action(jac, r.qd[:, :4])).max()
+
+
 @pytest.mark.parametrize("cls", [rosenbrock.Ros34PW2, rosenbrock.Ros34PW3], ids=["ros34pw2", "ros34pw3"])
 def test_a_step_past_the_explicit_limit_is_stable(cls):
     """One step of 2 s, four times RK4's stability limit (0.49 s: the fastest axial mode, 5.7 rad/s),
@@ -290,7 +327,7 @@ def thrust_runs():
     kw = {"attitude.sail_angle_deg": 30.0}
     return {
         "reference": _run("dopri8", 1e-10, "equilibrium", 120.0, **kw),
-        "ros34pw2": _run("ros34pw2", 1e-9, "equilibrium", 120.0, **kw),
+        "ros34pw2": _run("ros34pw2", 1e-8, "equilibrium", 120.0, **kw),
         "rk4": _run("rk4", 1e-8, "equilibrium", 120.0, **kw),
     }
 
@@ -302,7 +339,7 @@ def test_thrust_case_matches_the_explicit_reference(thrust_runs, method):
     within 1e-3 of each series' swing of the Dopri8 reference at rtol 1e-10.
 
     The hub's spin rate swings by only 2.3e-7 rad/s in these 120 s, so it sets the tolerance:
-    ROS34PW2 needs rtol 1e-9 (measured: 1.2e-4 of the swing; 1.3e-3 at 1e-8). Every other
+    ROS34PW2 at rtol 1e-8 measured 2.7e-4 of it (1 297 steps; 5.2e-5 at 1e-9). Every other
     series is within 1.4e-4 (the nutation angle, near zero here, is the least well conditioned).
     RK4 at rtol 1e-8 (5 495 steps) measured 3.6e-4 on the nutation angle and at most 2.5e-6 elsewhere.
     """
@@ -315,15 +352,16 @@ def test_thrust_case_matches_the_explicit_reference(thrust_runs, method):
         assert np.abs(a - b).max() <= 1e-3 * swing, (name, np.abs(a - b).max() / swing)
 
 
-@pytest.mark.parametrize("method, energy_bound, momentum_bound", [("ros34pw2", 1e-5, 1e-5), ("rk4", 1e-9, 1e-12)])
+@pytest.mark.parametrize("method, energy_bound, momentum_bound", [("ros34pw2", 2e-5, 1e-5), ("rk4", 1e-9, 1e-12)])
 @pytest.mark.slow
 def test_free_flight_conserves_and_keeps_the_constraints(method, energy_bound, momentum_bound):
     """No thrust, gravity or control, rtol 1e-7 from the spinning equilibrium, 120 s.
 
     Neither method conserves energy or angular momentum exactly; they drift by its local errors.
-    ROS34PW2, 205 steps of ~rtol each, measured: energy 1.6e-4 J of 57 J (2.7e-6), angular
-    momentum 1.4e-6 relative; bounds 1e-5 of the spin kinetic energy (~48 J, the Dopri8 test's
-    bound) and 1e-5 relative. RK4, 3 241 steps at its stability limit, far inside the tolerance:
+    ROS34PW2, 130 steps of ~rtol each, measured: energy 5.6e-4 J of 57 J (9.8e-6), angular
+    momentum 4.9e-6 relative; bounds 2e-5 of the spin kinetic energy (~48 J) and 1e-5 relative.
+    With the exact Jacobian as ``W`` it takes the same 130 steps and drifts 5.6e-4 J; with the
+    hub free in ``W`` (its Baumgarte rates explicit) the error test held it to 205 steps (1.6e-4 J). RK4, 3 241 steps at its stability limit, far inside the tolerance:
     energy 1.7e-11 relative, angular momentum 2e-14; bounds 1e-9 and 1e-12 (Dopri8 at the same
     rtol, 2 352 steps: 3e-12 and 1e-15). The hub constraint residual stays at or below 1e-10 (the
     projection after every step; measured 2e-16)."""

@@ -15,7 +15,8 @@ Thrust, gravity and control stay explicit: the axial modes of the tethers
 are what limits an explicit step (docs/performance.md). Without the
 constraints in ``J`` the hub's Baumgarte rates (``2 beta``, ``beta^2``) are
 left explicit, and a step of 1 s on the paper's sail grows its step map's
-spectral radius to 1.5 (2 s: 50).
+spectral radius to 1.5 (2 s: 50); without the hub's turning in them, the
+hub's spin rate loses 30x its accuracy at small steps.
 
 The system is never formed densely (480 x 480 for the paper's sail, 8 ms
 per Cholesky here). Each tether is a chain whose interior nodes couple only
@@ -72,8 +73,10 @@ class Factors(eqx.Module):
     aux: ChainSolve | None
     interface: jax.Array  # (3 (4 + m), 3 (4 + m)) lower Cholesky factor
     constraint: jax.Array  # (6, 4, 3) the hub constraints' Jacobian Phi_q (hub.constraint_jacobian)
+    constraint_rate: jax.Array  # (6, 4, 3) 1/s: Phi_q at the hub's velocities, d(Phi_q q')/dq
+    row: jax.Array  # (6, 4, 3) the constraint rows of a stage's velocities (:func:`solve`)
     coupling: jax.Array  # (3 (4 + m), 6) interface^-1 Phi_q^T, Phi_q padded to the interface
-    schur: jax.Array  # (6, 6) Phi_q interface^-1 Phi_q^T
+    schur_inv: jax.Array  # (6, 6) (row interface^-1 Phi_q^T)^-1
     stiff_main: jax.Array  # (3, 3, m, Ne) element tangent stiffness (N/m), damping folded in
     stiff_aux: jax.Array  # (3, 3, m_aux, Na)
     shift: jax.Array  # () s = 1 / (h gamma), 1/s
@@ -229,7 +232,7 @@ def factor(t, y, system, shift):
     m = s.count
     active = system.active
     ph, main, aux = nodes(y.q, s, system.anchor_coeffs, active)
-    _, main_d, aux_d = nodes(y.qd, s, system.anchor_coeffs, active)
+    ph_d, main_d, aux_d = nodes(y.qd, s, system.anchor_coeffs, active)
     sw = system.smooth_width
     l0_main, ea_main = main_stiffness(system)
     stiff_main = _element_stiffness(main, main_d, l0_main, ea_main, p.main_damping, shift, sw)
@@ -255,11 +258,17 @@ def factor(t, y, system, shift):
         aux_solve, condensed = _condense(*_chain_blocks(stiff_aux, mass_aux, jnp.zeros(m), shift), aux_ends)
         interface = interface + jnp.einsum("iag,iaxby,ibh->gxhy", aux_ends, condensed, aux_ends)
     interface = jnp.linalg.cholesky(interface.reshape(3 * g, 3 * g))
-    jac = hub.constraint_jacobian(ph)
-    border = jnp.zeros((6, 3 * g)).at[:, :12].set(jac.reshape(6, 12))  # interface unknowns point-major
-    coupling = jax.scipy.linalg.cho_solve((interface, True), border.T)
-    return Factors(main_solve, aux_solve, interface, jac, coupling, border @ coupling, stiff_main, stiff_aux,
-                   jnp.asarray(shift), jnp.asarray(t))
+    jac, jac_rate = hub.constraint_jacobian(ph), hub.constraint_jacobian(ph_d)  # linear in its argument
+    beta = p.constraint_stabilization
+    row = jac + jac_rate * (2.0 + 2.0 * beta / shift) / (shift + 2.0 * beta + beta**2 / shift)
+
+    def border(j):  # (6, 3 g): the interface unknowns are point-major
+        return jnp.zeros((6, 3 * g)).at[:, :12].set(j.reshape(6, 12))
+
+    coupling = jax.scipy.linalg.cho_solve((interface, True), border(jac).T)
+    schur_inv = jnp.linalg.inv(border(row) @ coupling)
+    return Factors(main_solve, aux_solve, interface, jac, jac_rate, row, coupling, schur_inv, stiff_main,
+                   stiff_aux, jnp.asarray(shift), jnp.asarray(t))
 
 
 def stiffness_action(x, factors, system):
@@ -281,8 +290,9 @@ def velocity_solve(factors, b, system, rate=None):
     """``u`` (3, n) with ``(s^2 M + s C + K) u = b`` (3, n), by condensation onto the interface.
 
     With ``rate`` (6,) 1/s the solve is held to the hub's constraints,
-    ``Phi_q u_hub = rate``, by six multipliers on the interface (the 6 x 6
-    Schur complement of the factored interface); None: unconstrained.
+    ``row u_hub = rate`` (``Factors.row``), by six multipliers on the
+    interface, forces along ``Phi_q^T`` (the 6 x 6 Schur complement of the
+    factored interface); None: unconstrained.
     """
     s = system.structure
     m, ne, na = s.count, s.main_elements, s.aux_elements
@@ -296,8 +306,8 @@ def velocity_solve(factors, b, system, rate=None):
         rhs = rhs - pull
     u_if = jax.scipy.linalg.cho_solve((factors.interface, True), rhs.reshape(-1))
     if rate is not None:
-        residual = hub.jacobian_action(factors.constraint, u_if[:12].reshape(4, 3).T) - rate
-        u_if = u_if - factors.coupling @ hub.schur_solve(factors.schur, residual)
+        residual = hub.jacobian_action(factors.row, u_if[:12].reshape(4, 3).T) - rate
+        u_if = u_if - factors.coupling @ (factors.schur_inv @ residual)
     u_if = u_if.reshape(-1, 3)
     main_inner = _back(factors.main, y_main, u_if)  # (m, Ne-1, 3)
     main_free = jnp.concatenate([main_inner, u_if[4:, None, :]], axis=1)  # (m, Ne, 3)
@@ -326,9 +336,15 @@ def solve(factors, r, system):
 
     ``J`` moves the hub as the right-hand side does: along the constraints
     the tethers' stiffness acts through the multipliers, and across them
-    (``phi = Phi_q dq``) the Baumgarte law ``phi'' = -2 beta phi' - beta^2 phi``
-    holds. Across, the stage equation is then
-    ``(s + 2 beta + beta^2 / s) Phi_q u_v = Phi_q r_v - (beta^2 / s) Phi_q r_q``.
+    the Baumgarte law ``phi'' = -2 beta phi' - beta^2 phi`` holds. At the
+    step's start, with ``Phi = Phi_q(q)`` and ``Phi' = Phi_q(q')`` (the
+    constraints are quadratic, so ``Phi_q`` is linear), ``J`` then has
+    ``Phi (J x)_q = Phi x_v`` and
+    ``Phi (J x)_v = -2 beta Phi x_v - beta^2 Phi x_q - 2 Phi' x_v - 2 beta Phi' x_q``
+    (less ``Phi_q(q'') x_q``, of the order of the hub's spin squared, left out),
+    and with ``u_q = (r_q + u_v) / s`` the stage's velocities satisfy
+    ``D Phi u_v + (2 + 2 beta / s) Phi' u_v = Phi r_v - (beta^2 Phi + 2 beta Phi') r_q / s``,
+    ``D = s + 2 beta + beta^2 / s``.
     """
     shift = factors.shift
     if system.structure.deployment:
@@ -337,8 +353,9 @@ def solve(factors, r, system):
     else:
         momentum = r.qd @ system.mass
     b = shift * momentum - stiffness_action(r.q, factors, system)
-    phi_v, phi_q = (hub.jacobian_action(factors.constraint, x[:, :4]) for x in (r.qd, r.q))
     beta = system.params.constraint_stabilization
-    rate = (phi_v - beta**2 / shift * phi_q) / (shift + 2.0 * beta + beta**2 / shift)
+    phi_v, phi_q = (hub.jacobian_action(factors.constraint, x[:, :4]) for x in (r.qd, r.q))
+    turn_q = hub.jacobian_action(factors.constraint_rate, r.q[:, :4])
+    rate = (phi_v - (beta**2 * phi_q + 2.0 * beta * turn_q) / shift) / (shift + 2.0 * beta + beta**2 / shift)
     u_v = velocity_solve(factors, b, system, rate)
     return State((r.q + u_v) / shift, u_v)
