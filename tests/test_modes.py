@@ -372,7 +372,7 @@ def test_a_deploying_sails_step_limit_holds_through_its_first_phase():
         limit = float(step_limit("rk4", system, y0.q, t0, t1))
         fastest = []
         for t in (t0, 0.5 * (t0 + t1), t1):
-            state = y0 if t == t0 else es.solve(eqx.tree_at(lambda m: m.controls.duration, model, t), y0).final
+            state = y0 if t == 0.0 else es.solve(eqx.tree_at(lambda m: m.controls.duration, model, t), y0).final
             fastest.append(_fastest_eigenvalue(system, state, t))
         assert max(fastest) * limit <= 0.99 * IMAGINARY_LIMIT, (name, fastest, limit)
         assert 0.99 * IMAGINARY_LIMIT <= 1.4 * fastest[0] * limit, (name, fastest, limit)

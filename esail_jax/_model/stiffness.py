@@ -260,7 +260,7 @@ def factor(t, y, system, shift):
     interface = jnp.linalg.cholesky(interface.reshape(3 * g, 3 * g))
     jac, jac_rate = hub.constraint_jacobian(ph), hub.constraint_jacobian(ph_d)  # linear in its argument
     beta = p.constraint_stabilization
-    row = jac + jac_rate * (2.0 + 2.0 * beta / shift) / (shift + 2.0 * beta + beta**2 / shift)
+    row = jac + jac_rate * (2.0 + 2.0 * beta / shift) / _across(shift, beta)
 
     def border(j):  # (6, 3 g): the interface unknowns are point-major
         return jnp.zeros((6, 3 * g)).at[:, :12].set(j.reshape(6, 12))
@@ -331,6 +331,11 @@ def time_derivative(t, y, system):
     return State(jnp.zeros_like(y.q), mass_solve(system.at(t), force_t))
 
 
+def _across(shift, beta):
+    """``D = s + 2 beta + beta^2 / s`` (1/s): the stage matrix across the constraints (:func:`solve`)."""
+    return shift + 2.0 * beta + beta**2 / shift
+
+
 def solve(factors, r, system):
     """``u`` with ``(s I - J) u = r`` for a :class:`State`-shaped ``r`` (the stage equation).
 
@@ -356,6 +361,6 @@ def solve(factors, r, system):
     beta = system.params.constraint_stabilization
     phi_v, phi_q = (hub.jacobian_action(factors.constraint, x[:, :4]) for x in (r.qd, r.q))
     turn_q = hub.jacobian_action(factors.constraint_rate, r.q[:, :4])
-    rate = (phi_v - (beta**2 * phi_q + 2.0 * beta * turn_q) / shift) / (shift + 2.0 * beta + beta**2 / shift)
+    rate = (phi_v - (beta**2 * phi_q + 2.0 * beta * turn_q) / shift) / _across(shift, beta)
     u_v = velocity_solve(factors, b, system, rate)
     return State((r.q + u_v) / shift, u_v)
