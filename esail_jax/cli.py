@@ -14,6 +14,7 @@ import sys
 import warnings
 from pathlib import Path
 
+from esail_jax._runtime import threads
 from esail_jax.config import Config, ConfigError, describe_faults, load_config, solver_choice
 
 DEFAULT_OUTPUT = "esail_run.nc"
@@ -111,6 +112,7 @@ def _shape_memory(cfg: Config) -> str:
 
 def _cmd_run(args: argparse.Namespace) -> int:
     """Simulate one config and write the results as NetCDF."""
+    threads.for_single_runs()
     cfg = _resolve_config(args.config, args.set)
     out = Path(args.output)
     _check_output_path(out)
@@ -485,6 +487,7 @@ def _cmd_plot(args: argparse.Namespace) -> int:
 
 def _cmd_resume(args: argparse.Namespace) -> int:
     """Continue an interrupted run from its checkpoint."""
+    threads.for_single_runs()
     ckpt = Path(args.checkpoint)
     if not ckpt.is_file():
         raise UsageError(f"cannot read checkpoint '{ckpt}': no such file")

@@ -188,3 +188,34 @@ def test_module_entry_point_reports_bad_config(tmp_path):
     assert proc.returncode == 2
     assert "solver.method" in proc.stderr and "Traceback" not in proc.stderr
     assert proc.stdout == ""
+
+
+def test_single_runs_start_xla_with_one_thread_unless_told_otherwise():
+    from esail_jax._runtime import threads
+
+    env = {}
+    assert threads.for_single_runs(env, {}) == "1" and env == {"NPROC": "1"}
+    env = {"NPROC": "2"}
+    assert threads.for_single_runs(env, {}) == "2" and env == {"NPROC": "2"}  # the user's choice stands
+    env = {}
+    assert threads.for_single_runs(env, {"jax": sys}) is None and env == {}  # the backend may have started
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="counts threads in /proc")
+def test_esail_run_runs_xla_on_one_thread(tmp_path):
+    # XLA:CPU names its intra-op pool's threads 'tf_XLAEigen' and sizes the pool from NPROC:
+    # a run of two cores' default would count two (or as many as the cores)
+    script = (
+        "import glob, sys; from esail_jax.cli import main; "
+        "rc = main(['run', '-o', 'run.nc', '--no-progress', '--set', 'main_tether.count=3', "
+        "'--set', 'main_tether.elements=1', '--set', 'aux_tether.enabled=false', "
+        "'--set', 'output.duration=2', '--set', 'output.save_interval=1']); "
+        "names = [open(p).read().strip() for p in glob.glob('/proc/self/task/*/comm')]; "
+        "print(rc, names.count('tf_XLAEigen'))"
+    )
+    env = {k: v for k, v in os.environ.items() if k != "NPROC"}
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env, cwd=tmp_path,
+                          timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split()[-2:] == ["0", "1"], proc.stdout + proc.stderr

@@ -68,6 +68,17 @@ def test_the_setting_chooses_the_directory(setting, jax_directory, expected):
     assert compilation.chosen_directory(setting, jax_directory) == expected
 
 
+@pytest.mark.parametrize("setting, threads, expected", [
+    ("/data/xla", "1", "/data/xla-threads1"), ("/data/xla/", " 2 ", "/data/xla-threads2"),
+    ("/data/xla", "", "/data/xla"), ("off", "1", None),
+    (None, "1", compilation.default_directory() + "-threads1"),
+])
+def test_a_set_thread_count_has_a_directory_of_its_own(setting, threads, expected):
+    """``NPROC`` fixes the round-off of what XLA compiles, and JAX's cache keys do not hold it."""
+    assert compilation.chosen_directory(setting, None, threads) == expected
+    assert compilation.chosen_directory(setting, "/jax/own", threads) == "/jax/own"
+
+
 def test_the_default_directory_is_the_users_cache():
     assert compilation.default_directory().startswith(os.path.expanduser("~")) or "XDG_CACHE_HOME" in os.environ
     assert compilation.default_directory().endswith(os.path.join("esail_jax", "xla"))
@@ -75,7 +86,8 @@ def test_the_default_directory_is_the_users_cache():
 
 def test_the_suite_runs_with_its_own_cache():
     """tests/conftest.py points the cache at the suite's directory before esail_jax is imported."""
-    assert compilation.cache_directory() == os.environ["ESAIL_JAX_CACHE"]
+    expected = compilation.chosen_directory(os.environ["ESAIL_JAX_CACHE"], None, os.environ.get("NPROC"))
+    assert compilation.cache_directory() == expected
 
 
 FLAGS = " ".join(compilation.CODEGEN_FLAGS)

@@ -1,1 +1,1 @@
-"""The runtime: float64, the compilation cache, signals, progress, dependency compatibility."""
+"""The runtime: float64, the compilation cache, XLA:CPU's threads, signals, progress, dependency compatibility."""

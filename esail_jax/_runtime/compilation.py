@@ -70,18 +70,26 @@ def default_directory() -> str:
     return os.path.join(platformdirs.user_cache_dir("esail_jax"), "xla")
 
 
-def chosen_directory(setting: str | None, jax_directory: str | None) -> str | None:
-    """The cache directory that ``ESAIL_JAX_CACHE = setting`` asks for (None: off), unless JAX already has one."""
+def chosen_directory(setting: str | None, jax_directory: str | None, threads: str | None = None) -> str | None:
+    """The cache directory that ``ESAIL_JAX_CACHE = setting`` asks for (None: off), unless JAX already has one.
+
+    ``threads``: ``NPROC`` where set (:mod:`esail_jax._runtime.threads`). XLA:CPU fixes a program's
+    parallel code, and with it the round-off of its sums, for the thread pool it compiles with, and
+    JAX's cache keys do not hold the pool's size; so a process with ``NPROC`` set keeps its
+    executables in a directory of their own, ``-threads<NPROC>`` appended to the chosen one.
+    """
     if jax_directory:
         return jax_directory
     if setting is not None and setting.strip().lower() in OFF:
         return None
-    return os.path.expanduser(setting) if setting else default_directory()
+    path = os.path.expanduser(setting) if setting else default_directory()
+    return f"{path.rstrip(os.sep)}-threads{threads.strip()}" if threads and threads.strip() else path
 
 
 def configure_cache() -> str | None:
     """Turn the persistent compilation cache on as ``ESAIL_JAX_CACHE`` says; return its directory (None: off)."""
-    path = chosen_directory(os.environ.get(ENVIRONMENT), jax.config.jax_compilation_cache_dir)
+    path = chosen_directory(os.environ.get(ENVIRONMENT), jax.config.jax_compilation_cache_dir,
+                            os.environ.get("NPROC"))
     if path is None or path == jax.config.jax_compilation_cache_dir:
         return path
     jax.config.update("jax_compilation_cache_dir", path)
