@@ -53,8 +53,8 @@ What it measures:
 Exudyn runs at its fastest settings found here: one thread, its no-range-check module
 (``sys.exudynFast``), its sparse linear solver (``EigenSparse``: 1.8x faster than the default
 dense one on the 4 x 8 sail, 8x on 12 x 20), the mass matrix inverted body by body (2.5x), no
-end-of-step accelerations (a fifth evaluation per step); esail_jax as JAX sets itself up. The
-runs and references are kept in ``benchmarks/results/exudyn/`` and reused while their case and
+end-of-step accelerations (a fifth evaluation per step); esail_jax on one XLA thread
+(``NPROC=1``, as ``esail run``). The runs and references are kept in ``benchmarks/results/exudyn/`` and reused while their case and
 setting are unchanged (``--fresh``: recompute); the table is written to
 ``benchmarks/results/exudyn.md`` (or ``--out``). The default case takes about 6 minutes on 2 cores
 at ``--repeats 1`` (the Exudyn reference alone 2), plus about 1 minute per further repeat; the
@@ -86,6 +86,11 @@ from _table import write_table
 
 # esail_jax is imported inside the functions that use it: the Exudyn worker process (--worker)
 # then loads numpy and Exudyn only, so its timing holds nothing of esail_jax.
+
+os.environ.setdefault("NPROC", "1")
+"""XLA:CPU on one thread in this process and its children, as ``esail run`` sets it
+(``esail_jax._runtime.threads``): esail_jax's in-process runs at their best single-run setting,
+beside Exudyn's one thread."""
 
 HERE = Path(__file__).resolve().parent
 
