@@ -521,10 +521,11 @@ def esail_command(toml, out):
     return [str(exe) if exe.exists() else (shutil.which("esail") or "esail"), "run", str(toml), "-o", str(out)]
 
 
-def timed(command):
-    """Wall time (s) of one process ``command`` (a list); its output is kept back, a failure ends the benchmark."""
+def timed(command, env=None):
+    """Wall time (s) of one process ``command`` (a list; ``env``: its environment, None: this one's); its
+    output is kept back, a failure ends the benchmark."""
     t0 = time.perf_counter()
-    done = subprocess.run(command, capture_output=True, text=True)
+    done = subprocess.run(command, capture_output=True, text=True, env=env)
     wall = time.perf_counter() - t0
     if done.returncode:
         raise SystemExit(f"{' '.join(command)} exited {done.returncode}: {done.stderr[-2000:]}")

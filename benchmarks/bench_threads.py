@@ -26,18 +26,13 @@ Written to ``results/threads.md`` (or ``--out``).
 
 import argparse
 import os
-import shutil
-import statistics
-import subprocess
-import sys
 import tempfile
-import time
 from pathlib import Path
 
 import xarray as xr
 
 from _table import write_table
-from bench_exudyn import case_config, with_fixed_step
+from bench_exudyn import case_config, esail_command, spread, timed, with_fixed_step
 
 HERE = Path(__file__).resolve().parent
 EXAMPLES = HERE.parent / "examples"
@@ -61,20 +56,9 @@ def configs():
 
 def esail_run(toml, out, nproc):
     """One ``esail run`` process with ``NPROC=nproc``: (wall s, integration s, steps)."""
-    exe = Path(sys.executable).with_name("esail")
-    command = [str(exe) if exe.exists() else (shutil.which("esail") or "esail"), "run", str(toml), "-o", str(out),
-               "--no-progress"]
-    env = {**os.environ, "NPROC": str(nproc)}
-    t0 = time.perf_counter()
-    subprocess.run(command, check=True, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    wall = time.perf_counter() - t0
+    wall = timed(esail_command(toml, out) + ["--no-progress"], {**os.environ, "NPROC": str(nproc)})
     with xr.open_dataset(out, engine="h5netcdf") as ds:
         return wall, float(ds.attrs["wall_time"] - ds.attrs["compile_time"]), int(ds.attrs["num_steps"])
-
-
-def spread(values):
-    """'median (min-max)' of seconds."""
-    return f"{statistics.median(values):.2f} ({min(values):.2f}-{max(values):.2f})"
 
 
 def main():

@@ -1,4 +1,5 @@
-"""The ``esail`` command line, driven in-process (no simulation runs here but one tiny ``esail run`` in a subprocess, which counts XLA's threads)."""
+"""The ``esail`` command line, driven in-process (no simulation runs here, but for one tiny
+``esail run`` in a subprocess, which counts XLA's threads)."""
 
 import os
 import subprocess

@@ -361,8 +361,8 @@ def test_free_flight_conserves_and_keeps_the_constraints(method, energy_bound, m
     ROS34PW2, 130 steps of ~rtol each, measured: energy 5.6e-4 J of 57 J (9.8e-6), angular
     momentum 4.9e-6 relative; bounds 2e-5 of the spin kinetic energy (~48 J) and 1e-5 relative.
     With the exact Jacobian as ``W`` it takes the same 130 steps and drifts 5.6e-4 J; with the
-    hub free in ``W`` (its Baumgarte rates explicit) the error test held it to 205 steps (1.6e-4 J). RK4, 3 241 steps at its stability limit, far inside the tolerance:
-    energy 1.7e-11 relative, angular momentum 2e-14; bounds 1e-9 and 1e-12 (Dopri8 at the same
+    hub free in ``W`` (its Baumgarte rates explicit) the error test held it to 205 steps (1.6e-4 J).
+    RK4, 3 241 steps at its stability limit, far inside the tolerance: energy 1.7e-11 relative, angular momentum 2e-14; bounds 1e-9 and 1e-12 (Dopri8 at the same
     rtol, 2 352 steps: 3e-12 and 1e-15). The hub constraint residual stays at or below 1e-10 (the
     projection after every step; measured 2e-16)."""
     obs, _ = _run(method, 1e-7, "equilibrium", 120.0,

@@ -83,7 +83,8 @@ def chosen_directory(setting: str | None, jax_directory: str | None, threads: st
     if setting is not None and setting.strip().lower() in OFF:
         return None
     path = os.path.expanduser(setting) if setting else default_directory()
-    return f"{path.rstrip(os.sep)}-threads{threads.strip()}" if threads and threads.strip() else path
+    threads = (threads or "").strip()
+    return f"{path.rstrip(os.sep)}-threads{threads}" if threads else path
 
 
 def configure_cache() -> str | None:
